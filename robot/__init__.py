@@ -1,0 +1,47 @@
+"""The planar five-link humanoid and its dynamics in two interchangeable backends.
+
+>>> import robot
+>>> cf = robot.humanoid("closed_form")
+>>> pn = robot.humanoid("pinocchio")
+>>> M = cf.mass_matrix([1.5, 6.0, 0.2, 3.0, 6.0])
+"""
+
+from __future__ import annotations
+
+from robot.model import Model
+from robot.params import HumanoidParams
+from robot.urdf import HUMANOID_URDF
+
+BACKENDS = ("closed_form", "pinocchio")
+
+
+def humanoid(backend: str = "closed_form", params: HumanoidParams | None = None) -> Model:
+    """The thesis's humanoid as a :class:`Model`.
+
+    Parameters
+    ----------
+    backend
+        ``"closed_form"`` (the thesis's hand-derived formulas) or ``"pinocchio"`` (Pinocchio's
+        algorithms on the URDF, evaluated on casadi.SX).
+    params
+        Parameters; the thesis's (Table 3.1) by default.
+    """
+    if backend == "closed_form":
+        from robot import closed_form
+
+        return closed_form.build(params)
+    if backend == "pinocchio":
+        from robot import pinocchio_backend
+
+        return pinocchio_backend.humanoid(params)
+    raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+
+
+def load_urdf(path, points=None, gravity=None, name=None) -> Model:
+    """Any planar serial-chain URDF through the Pinocchio backend (see robot.pinocchio_backend)."""
+    from robot import pinocchio_backend
+
+    return pinocchio_backend.load_urdf(path, points=points, gravity=gravity, name=name)
+
+
+__all__ = ["BACKENDS", "HUMANOID_URDF", "HumanoidParams", "Model", "humanoid", "load_urdf"]

@@ -1,0 +1,146 @@
+"""The one interface every dynamics backend satisfies, and the only thing ``ocp/`` uses.
+
+Symbols (README, "Notation"): q joint angles, v = dq/dt, a = dv/dt (rad, rad/s, rad/s^2);
+tau joint torques (N m); M(q) the mass matrix; h(q, v) = C(q, v) v + G(q) the bias; points are
+positions in the plane of motion (m), stacked as columns of a 2 x n_points matrix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from robot.params import HumanoidParams
+
+#: Names of the casadi Functions of the interface, with their inputs and outputs.
+INTERFACE = {
+    "mass_matrix": (("q",), ("M",)),
+    "bias": (("q", "v"), ("h",)),
+    "gravity": (("q",), ("g",)),
+    "coriolis_matrix": (("q", "v"), ("C",)),
+    "inverse_dynamics": (("q", "v", "a"), ("tau",)),
+    "forward_dynamics": (("q", "v", "tau"), ("a",)),
+    "points": (("q",), ("p",)),
+    "point_velocities": (("q", "v"), ("pdot",)),
+    "com": (("q",), ("c",)),
+    "com_acceleration": (("q", "v", "a"), ("c_ddot",)),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A planar robot's dynamics as named casadi Functions.
+
+    Attributes
+    ----------
+    name, backend
+        What robot this is and which backend built it (``"closed_form"`` or ``"pinocchio"``).
+    nq
+        Number of joints (= number of velocities).
+    point_names
+        Names of the points whose kinematics ``points``, ``point_velocities`` and
+        ``point_jacobian`` give, in column order.
+    q_lower, q_upper
+        Joint bounds, rad, shape (nq,).
+    total_mass
+        Sum of the link masses, kg.
+    gravity_vector
+        Gravitational acceleration in the plane, m/s^2, shape (2,).
+    mass_matrix ... com_acceleration
+        casadi Functions: ``mass_matrix(q) -> M`` (nq x nq), ``bias(q, v) -> h`` (nq),
+        ``gravity(q) -> g`` (nq), ``coriolis_matrix(q, v) -> C`` (nq x nq, with C v the
+        velocity-product torques), ``inverse_dynamics(q, v, a) -> tau``,
+        ``forward_dynamics(q, v, tau) -> a``, ``points(q) -> p`` (2 x n_points),
+        ``point_velocities(q, v) -> pdot`` (2 x n_points), ``com(q) -> c`` (2),
+        ``com_acceleration(q, v, a) -> c_ddot`` (2).
+    point_jacobians
+        One casadi Function ``(q) -> J`` (2 x nq) per point; see :meth:`point_jacobian`.
+    params
+        The humanoid's parameters, or None for a robot loaded from an arbitrary URDF.
+    urdf_path
+        The URDF the model describes (None for a humanoid with non-default parameters).
+    """
+
+    name: str
+    backend: str
+    nq: int
+    point_names: tuple[str, ...]
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    total_mass: float
+    gravity_vector: np.ndarray
+    mass_matrix: ca.Function
+    bias: ca.Function
+    gravity: ca.Function
+    coriolis_matrix: ca.Function
+    inverse_dynamics: ca.Function
+    forward_dynamics: ca.Function
+    points: ca.Function
+    point_velocities: ca.Function
+    com: ca.Function
+    com_acceleration: ca.Function
+    point_jacobians: tuple[ca.Function, ...]
+    params: HumanoidParams | None = None
+    urdf_path: Path | None = None
+    extras: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        for fname, (inputs, outputs) in INTERFACE.items():
+            f = getattr(self, fname)
+            if tuple(f.name_in()) != inputs or tuple(f.name_out()) != outputs:
+                raise TypeError(
+                    f"{self.backend} backend: {fname} has inputs {f.name_in()} and outputs "
+                    f"{f.name_out()}, expected {list(inputs)} -> {list(outputs)}"
+                )
+        if len(self.point_jacobians) != len(self.point_names):
+            raise TypeError("one point Jacobian per point is required")
+
+    @property
+    def n_points(self) -> int:
+        return len(self.point_names)
+
+    def point_index(self, name: str) -> int:
+        """Column of the point called ``name`` in ``points`` and friends."""
+        try:
+            return self.point_names.index(name)
+        except ValueError:
+            raise KeyError(f"{self.name} has no point '{name}'; its points are {list(self.point_names)}") from None
+
+    def point_jacobian(self, q, k: int | str):
+        """Jacobian (2 x nq) of point ``k`` (index or name): its velocity is ``J @ v``."""
+        if isinstance(k, str):
+            k = self.point_index(k)
+        if not 0 <= k < self.n_points:
+            raise IndexError(f"point index {k} out of range for {self.n_points} points")
+        return self.point_jacobians[k](q)
+
+    @cached_property
+    def contact_torques(self) -> ca.Function:
+        """``contact_torques(q, f) -> tau_c``: joint torques of forces f (2 x n_points), one per point.
+
+        tau_c = sum_k J_k(q)^T f[:, k], the contact part of the thesis's Q (Section 3.5).
+        """
+        q = ca.SX.sym("q", self.nq)
+        f = ca.SX.sym("f", 2, self.n_points)
+        tau = sum(self.point_jacobians[k](q).T @ f[:, k] for k in range(self.n_points))
+        return ca.Function("contact_torques", [q, f], [tau], ["q", "f"], ["tau_c"])
+
+    def functions(self) -> dict[str, ca.Function]:
+        """All interface Functions by name, point Jacobians as ``point_jacobian_<k>``."""
+        out = {name: getattr(self, name) for name in INTERFACE}
+        out.update({f"point_jacobian_{k}": f for k, f in enumerate(self.point_jacobians)})
+        return out
+
+
+def check_shape(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a float array of ``shape``, or a ValueError that names the argument."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr}")
+    return arr

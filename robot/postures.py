@@ -1,0 +1,188 @@
+"""Standing, supine and prone postures, and the search for the nearest feasible one (Section 4.1.1).
+
+The thesis's Figure 4.1 is not in its text, so the postures are built from what it says:
+
+- standing: upright, arms hanging, hands 0.79 m above the ground (the thesis quotes 0.77 m);
+- supine: on the back, knees up with the shank at 60 degrees, hips on the ground, trunk flat,
+  arms stretched overhead with the hands on the ground beyond the head (with the hands beside
+  the hips no contact would lie beyond the centre of mass, and the ankle torque bound could not
+  be met);
+- prone: face down, shank flat with the knee on the ground, thigh and trunk in one straight
+  line, upper arm vertical with the elbow on the ground and the forearm flat ahead of it.
+
+The humanoid faces -x (its toes, a01 long, point to -x), so supine lies behind the heel at +x
+and prone ahead of it at -x.
+
+With smooth contacts no nominal posture is exactly in equilibrium within the foot constraints of
+Section 3.6, so :func:`nearest_feasible` turns the whole body about the ankle (q_1) until the
+joint torques that hold it still respect them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from robot.contact import normal_force
+from robot.model import Model, check_shape
+from robot.params import HumanoidParams
+
+POSTURES = ("standing", "supine", "prone")
+
+#: Points that touch the ground in each posture: the thesis's active contacts of its tasks.
+CONTACTS = {"standing": (), "supine": ("hip", "hand"), "prone": ("knee", "elbow", "hand")}
+
+SUPINE_SHANK_ANGLE = math.radians(60.0)
+
+
+def _relative(theta: list[float], params: HumanoidParams) -> np.ndarray:
+    """Relative joint angles from absolute link angles, each wrapped into its Table 4.1 range."""
+    q = np.diff(np.concatenate([[0.0], theta]))
+    lower, upper = np.array(params.q_lower), np.array(params.q_upper)
+    q = lower + np.mod(q - lower, 2 * np.pi)
+    # An angle that lands just above an upper bound by wrapping is the bound itself (e.g. 2 pi).
+    q = np.where(np.isclose(q - 2 * np.pi, lower) & (q > upper), q - 2 * np.pi, q)
+    if np.any(q < lower - 1e-12) or np.any(q > upper + 1e-12):
+        raise ValueError(f"posture angles {np.degrees(q).round(2)} deg are outside the joint bounds")
+    return np.clip(q, lower, upper)
+
+
+def nominal(name: str, params: HumanoidParams | None = None) -> np.ndarray:
+    """Nominal joint angles (rad, shape (5,)) of ``standing``, ``supine`` or ``prone``."""
+    p = params or HumanoidParams()
+    a = p.a
+    pi = math.pi
+    if name == "standing":
+        theta = [pi / 2, pi / 2, pi / 2, -pi / 2, -pi / 2]
+    elif name == "supine":
+        t1 = SUPINE_SHANK_ANGLE
+        knee_height = a[0] * math.sin(t1)
+        if knee_height > a[1]:
+            raise ValueError("supine posture: the thigh is too short to bring the hip to the ground")
+        t2 = -math.asin(knee_height / a[1])  # thigh down to the hip, away from the feet
+        theta = [t1, t2, 0.0, 0.0, 0.0]
+    elif name == "prone":
+        # Body line rising from the knee so that a vertical upper arm puts the elbow on the ground.
+        alpha = math.asin(a[3] / (a[1] + a[2]))
+        theta = [pi, pi - alpha, pi - alpha, 1.5 * pi, pi]
+    else:
+        raise ValueError(f"unknown posture {name!r}; choose one of {', '.join(POSTURES)}")
+    return _relative(theta, p)
+
+
+@dataclass(frozen=True)
+class FootLoad:
+    """Static load on the removed feet at a posture held still (Section 3.6).
+
+    Attributes
+    ----------
+    u1
+        Ankle torque holding the posture, N m.
+    ft, fn
+        Tangential and normal force of the ground on the feet through the hinge, N.
+    margins
+        The constraints as values that must be >= 0: fn, mu fn - |ft|, u1 + a01 fn, a02 fn - u1.
+    """
+
+    u1: float
+    ft: float
+    fn: float
+    margins: np.ndarray
+
+    @property
+    def feasible(self) -> bool:
+        return bool(self.fn > 0 and np.all(self.margins >= 0))
+
+
+def _static_load_function(model: Model, contacts: tuple[str, ...]) -> ca.Function:
+    """(q) -> [u1, ft, fn] for the posture held still with smooth contacts at ``contacts``."""
+    p = model.params
+    q = ca.SX.sym("q", model.nq)
+    points = model.points(q)
+    f = ca.SX.zeros(2, model.n_points)
+    for name in contacts:
+        k = model.point_index(name)
+        f[1, k] = normal_force(points[1, k], p)  # at rest friction is tanh(0) = 0
+    u = model.gravity(q) - model.contact_torques(q, f)
+    # Hinge reaction from the equilibrium of the whole body: m (a_C - g) - sum f, with a_C = 0.
+    hinge = -model.total_mass * ca.DM(model.gravity_vector) - ca.sum2(f)
+    return ca.Function("static_foot_load", [q], [ca.vertcat(u[0], hinge)], ["q"], ["u1_ft_fn"])
+
+
+def foot_load(model: Model, q, contacts: tuple[str, ...] = ()) -> FootLoad:
+    """Ankle torque and hinge force that hold ``q`` still, with smooth contacts at ``contacts``."""
+    if model.params is None:
+        raise ValueError("foot_load needs a humanoid model (its params give the foot and contact data)")
+    q = check_shape("q", q, (model.nq,))
+    u1, ft, fn = np.array(_static_load_function(model, tuple(contacts))(q)).ravel()
+    return _foot_load(u1, ft, fn, model.params)
+
+
+def _foot_load(u1: float, ft: float, fn: float, p: HumanoidParams) -> FootLoad:
+    margins = np.array([fn, p.mu * fn - abs(ft), u1 + p.a01 * fn, p.a02 * fn - u1])
+    return FootLoad(float(u1), float(ft), float(fn), margins)
+
+
+def nearest_feasible(
+    model: Model,
+    q,
+    contacts: tuple[str, ...] = (),
+    max_shift: float = math.radians(15.0),
+    step: float = 1e-4,
+) -> tuple[np.ndarray, float]:
+    """Nearest posture to ``q`` that can be held still, found by turning the body about the ankle.
+
+    Scans shifts of q_1 outwards from zero in steps of ``step`` (rad), then bisects the first
+    feasible one against its infeasible neighbour to 1e-12 rad.
+
+    Returns
+    -------
+    q_feasible, shift
+        The feasible posture and the q_1 shift that produced it, rad.
+
+    Raises
+    ------
+    ValueError
+        If no shift within ``max_shift`` gives a feasible posture.
+    """
+    q = check_shape("q", q, (model.nq,))
+    if model.params is None:
+        raise ValueError("nearest_feasible needs a humanoid model (its params give the foot and contact data)")
+    load = _static_load_function(model, tuple(contacts))
+    p = model.params
+
+    def shifted(delta: float) -> np.ndarray:
+        out = q.copy()
+        out[0] += delta
+        return out
+
+    def feasible(delta: float) -> bool:
+        u1, ft, fn = np.array(load(shifted(delta))).ravel()
+        inside = model.q_lower[0] <= q[0] + delta <= model.q_upper[0]
+        return inside and _foot_load(u1, ft, fn, p).feasible
+
+    if feasible(0.0):
+        return q, 0.0
+    count = int(round(max_shift / step))
+    grid = np.arange(1, count + 1) * step
+    shifts = np.empty(2 * count)
+    shifts[0::2], shifts[1::2] = grid, -grid  # +s before -s at equal distance
+    batch = np.tile(q[:, None], (1, shifts.size))
+    batch[0] += shifts
+    u1, ft, fn = np.array(load.map(shifts.size)(batch))
+    ok = np.array([_foot_load(*v, p).feasible for v in zip(u1, ft, fn)])
+    ok &= (batch[0] >= model.q_lower[0]) & (batch[0] <= model.q_upper[0])
+    if not ok.any():
+        raise ValueError(
+            f"no posture within {math.degrees(max_shift):.1f} deg of q_1 = "
+            f"{math.degrees(q[0]):.2f} deg satisfies the foot constraints with contacts {contacts}"
+        )
+    found = shifts[np.argmax(ok)]
+    bad, good = found - math.copysign(step, found), found
+    while abs(good - bad) > 1e-12:
+        mid = 0.5 * (bad + good)
+        bad, good = (bad, mid) if feasible(mid) else (mid, good)
+    return shifted(good), float(good)

@@ -1,0 +1,27 @@
+"""The ``getup`` command line."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "ocp.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_report_compares_backends_and_prints_graph_sizes():
+    out = run("report", "--states", "5")
+    assert out.returncode == 0, out.stderr
+    assert "Closed form vs Pinocchio at 5 random states" in out.stdout
+    line = next(l for l in out.stdout.splitlines() if l.strip().startswith("all"))
+    assert float(line.split()[-1]) < 1e-9
+    assert "forward_dynamics" in out.stdout and "(ABA)" in out.stdout
+    assert "supine" in out.stdout and "prone" in out.stdout
+
+
+def test_bad_input_gives_a_message_not_a_traceback():
+    out = run("report", "--states", "0")
+    assert out.returncode == 2
+    assert "getup report: error: --states must be at least 1" in out.stderr
+    assert "Traceback" not in out.stderr

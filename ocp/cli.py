@@ -1,9 +1,25 @@
-"""The ``getup`` command line."""
+"""The ``getup`` command line: list tasks, solve them, report on the dynamics backends."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from pathlib import Path
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -13,20 +29,72 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tasks(args: argparse.Namespace) -> int:
+    from ocp.tasks import BENCHMARKS
+
+    for name, (start, goal, contacts, w) in BENCHMARKS.items():
+        print(f"{name:<20s} {start} -> {goal}; contacts {', '.join(contacts)}; "
+              f"W_u {w.u}, W_qd {w.qd:g}, W_qdd {w.qdd:g}, W_H {w.hand:g}")
+    return 0
+
+
+def _solve(args: argparse.Namespace) -> int:
+    from ocp.solve import solve
+    from ocp.tasks import TASK_NAMES
+
+    if args.task not in TASK_NAMES:
+        raise ValueError(f"unknown task {args.task!r}; `getup tasks` lists them: {', '.join(TASK_NAMES)}")
+    verbose = sys.stdout.isatty() if args.verbose is None else args.verbose
+    result = solve(
+        args.task, backend=args.backend, contacts=args.contacts, inactive=args.inactive,
+        pseudo_static=args.pseudo_static, N=args.N, T=args.T, verbose=verbose,
+        warm_start=args.warm_start, compiled=not args.no_compile,
+    )
+    out = result.save(args.out)
+    print(result.summary())
+    print(f"wrote {out / 'result.npz'} and {out / 'result.json'}")
+    if not result.success:
+        print(f"getup solve: {args.task} did not converge: {result.status}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="getup", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    report = sub.add_parser(
-        "report",
-        help="compare the two dynamics backends and print their casadi graph sizes",
-    )
+
+    report = sub.add_parser("report", help="compare the two dynamics backends and print their casadi graph sizes")
     report.add_argument("--states", type=int, default=100, help="random states to compare (default 100)")
     report.add_argument("--seed", type=int, default=0, help="seed of the random states (default 0)")
     report.set_defaults(run=_report)
+
+    tasks = sub.add_parser("tasks", help="list the benchmark tasks")
+    tasks.set_defaults(run=_tasks)
+
+    solve = sub.add_parser("solve", help="solve a task and write its Result")
+    solve.add_argument("task", help="task name (see `getup tasks`)")
+    solve.add_argument("--backend", choices=("closed_form", "pinocchio"), default="closed_form")
+    solve.add_argument("--contacts", choices=("embedded", "augmented"), default="augmented")
+    solve.add_argument("--inactive", choices=("minimal", "all", "guard"), default="minimal",
+                       help="non-active points: ignore (M1), give them forces (M2) or keep them above ground (M3)")
+    mode = solve.add_mutually_exclusive_group()
+    mode.add_argument("--pseudo-static", dest="pseudo_static", action="store_true", default=True,
+                      help="solve without inertia first, then the full dynamics (PS+D, default)")
+    mode.add_argument("--direct", dest="pseudo_static", action="store_false", help="solve the full dynamics directly (D)")
+    solve.add_argument("--warm-start", action="store_true", help="start the dynamic stage from the pseudo-static multipliers too")
+    solve.add_argument("--N", type=_positive_int, default=None, help="collocation intervals (default 100)")
+    solve.add_argument("--T", type=_positive_float, default=None, help="horizon in seconds (default 5)")
+    solve.add_argument("--no-compile", action="store_true", help="evaluate derivatives in casadi's VM instead of compiled C")
+    verbosity = solve.add_mutually_exclusive_group()
+    verbosity.add_argument("--verbose", dest="verbose", action="store_true", default=None, help="print Ipopt's iterations")
+    verbosity.add_argument("--quiet", dest="verbose", action="store_false", help="print only the summary")
+    solve.add_argument("--out", type=Path, required=True, help="output folder")
+    solve.set_defaults(run=_solve)
+
     args = parser.parse_args(argv)
     try:
         return args.run(args)
-    except (ValueError, FileNotFoundError, ImportError) as err:
+    except (ValueError, FileNotFoundError, ImportError, RuntimeError) as err:
         print(f"getup {args.command}: error: {err}", file=sys.stderr)
         return 2
 

@@ -19,7 +19,7 @@ class Phase:
     status: str
     success: bool
     iterations: int
-    wall_time: float  # s, Ipopt's own total
+    wall_time: float  # s, wall time of the Ipopt call
     build_time: float  # s, building the NLP and the solver
     timings: dict = field(default_factory=dict)  # Ipopt's t_wall_* statistics, s
 
@@ -86,7 +86,8 @@ class Result:
             f"{'PS+D' if self.options.get('pseudo_static') else 'D'}]: "
             f"{'success' if self.success else 'FAILED'}; {phases}; cost {total:.4g} ({shares}); "
             f"defect {v.get('max_defect', float('nan')):.1e}, foot margin {v.get('min_foot_margin', float('nan')):.3g}, "
-            f"penetration {1000 * v.get('max_penetration', float('nan')):.1f} mm"
+            f"penetration {1000 * v.get('max_penetration', float('nan')):.1f} mm "
+            f"(other points {1000 * v.get('max_inactive_penetration', float('nan')):.1f} mm)"
         )
 
     # -- persistence ------------------------------------------------------------------------

@@ -17,7 +17,17 @@ IPOPT_DEFAULTS = {
     "linear_solver": "mumps",
     "max_iter": 3000,
     "tol": 1e-8,
-    "mu_strategy": "adaptive",
+    "mu_strategy": "monotone",  # measured: fewer and cheaper iterations than "adaptive" here
+}
+
+#: Extra Ipopt settings for the dynamic stage when it starts from the pseudo-static primal and
+#: dual solution (the thesis's future-work item of Chapter 6): keep the start, small barrier.
+WARM_START = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-4,
+    "warm_start_bound_push": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
 }
 
 DEFECT_TOL = 1e-6  # largest equality residual a valid solution may keep
@@ -37,6 +47,7 @@ def solve(
     ipopt: dict | None = None,
     compiled: bool = True,
     parallel: int = 1,
+    warm_start: bool = False,
     **task_changes,
 ) -> Result:
     """Solve ``task`` (a benchmark name or a :class:`~ocp.tasks.Task`) and return a Result.
@@ -66,6 +77,9 @@ def solve(
         evaluate them in casadi's virtual machine.
     parallel
         Threads evaluating the intervals (casadi's map with "thread").
+    warm_start
+        Start the dynamic stage of PS+D from the pseudo-static multipliers as well as its primal
+        solution, with a small initial barrier parameter; the thesis starts from the primal only.
     task_changes
         Other task fields to override, e.g. ``weights=...`` or ``contact=...``.
     """
@@ -79,28 +93,33 @@ def solve(
     if changes:
         task = task.with_options(**changes)
     model = model or robot.humanoid(backend)
-    options = {"contacts": contacts, "inactive": inactive, "pseudo_static": pseudo_static,
+    options = {"contacts": contacts, "inactive": inactive, "pseudo_static": pseudo_static, "warm_start": warm_start,
                "N": task.N, "T": task.T, "ipopt": dict(ipopt or {})}
 
-    phases, x = [], None
+    phases, x, duals = [], None, None
     stages = [("pseudo_static", True), ("dynamic", False)] if pseudo_static else [("dynamic", False)]
     for name, static in stages:
         t0 = time.perf_counter()
         nlp = tr.build(model, task, contacts, inactive, pseudo_static=static, compiled=compiled,
                        parallel=parallel, log=print if verbose else None)
+        extra = {**WARM_START, **(ipopt or {})} if duals is not None else ipopt
         solver = ca.nlpsol(f"{task.name}_{name}", "ipopt", nlp.block.problem,
-                           {**_solver_options(verbose, ipopt), **nlp.block.options})
+                           {**_solver_options(verbose, extra), **nlp.block.options})
         build_time = time.perf_counter() - t0
         x0 = tr.initial_guess(model, task, nlp.layout) if x is None else x
-        sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        t1 = time.perf_counter()
+        sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **(duals or {}))
+        wall_time = time.perf_counter() - t1
         stats = solver.stats()
         x = np.array(sol["x"]).ravel()
+        if warm_start:
+            duals = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
         phases.append(Phase(
             name=name,
             status=stats["return_status"],
             success=bool(stats["success"]),
             iterations=int(stats["iter_count"]),
-            wall_time=float(stats.get("t_wall_total", np.nan)),
+            wall_time=wall_time,
             build_time=build_time,
             timings={k: float(v) for k, v in stats.items() if k.startswith("t_wall_")},
         ))
@@ -112,6 +131,7 @@ def solve(
 def _solver_options(verbose: bool, ipopt: dict | None) -> dict:
     opts = dict(IPOPT_DEFAULTS)
     opts["print_level"] = 5 if verbose else 0
+    opts["sb"] = "yes"  # no banner
     opts.update(ipopt or {})
     return {"ipopt": opts, "print_time": False, "error_on_fail": False}
 
@@ -125,19 +145,23 @@ def _result(model, task: Task, nlp: tr.NLP, x: np.ndarray, phases, options) -> R
     forces = blocks["f"] if lay.augmented else tr.modelled_forces(model, task, lay, q, v)
     for j, k in enumerate(lay.force_points):
         per_point[:, k] = forces[:, j]
-    points = np.array(model.points.map(task.N + 1)(q.T)).reshape(2, task.N + 1, model.n_points, order="F")
-    points = points.transpose(1, 0, 2)
+    points = np.array(model.points.map(task.N + 1)(q.T)).reshape(2, model.n_points, task.N + 1, order="F")
+    points = points.transpose(2, 0, 1)
     costs = {
         "L_u": float(out["cost"][:, 0].sum()), "L_qd": float(out["node_cost"][:, 0].sum()),
         "L_qdd": float(out["cost"][:, 1].sum()), "L_yH": float(out["node_cost"][:, 1].sum()),
     }
     equalities = [out[k] for k in ("dynamics", "kinematics", "force_model") if k in out]
-    max_defect = max(float(np.max(np.abs(e))) for e in equalities)
+    max_defect = max(float(np.max(np.abs(e), initial=0.0)) for e in equalities)
     foot = out.get("foot", np.zeros((task.N, 0)))
     min_foot = float(np.min(foot)) if foot.size else np.inf
     guard = out["guard"][1:-1]
     min_guard = float(np.min(guard)) if guard.size else np.inf
-    penetration = float(max(0.0, -np.min(points[:, 1, 1:])))  # O_0 is the hinge, always at 0
+    active = [model.point_index(name) for name in task.contacts]
+    others = [k for k in range(1, model.n_points) if k not in active]  # O_0 is the hinge itself
+    heights = points[:, 1, :] if task.ground else np.zeros_like(points[:, 1, :])
+    penetration = float(max(0.0, -np.min(heights[:, active], initial=0.0)))
+    inactive_penetration = float(max(0.0, -np.min(heights[:, others], initial=0.0)))
     # Ipopt relaxes bounds by bound_relax_factor (1e-8, relative) while it iterates.
     slack = 1e-7 * (1 + np.abs(nlp.lbx[np.isfinite(nlp.lbx)]).max(initial=0))
     bounds_ok = bool(np.all(x >= nlp.lbx - slack) and np.all(x <= nlp.ubx + slack))
@@ -146,6 +170,7 @@ def _result(model, task: Task, nlp: tr.NLP, x: np.ndarray, phases, options) -> R
         "min_foot_margin": min_foot,
         "min_guard_height": min_guard,
         "max_penetration": penetration,
+        "max_inactive_penetration": inactive_penetration,
         "bounds_ok": bounds_ok,
     }
     validation["ok"] = bool(max_defect < DEFECT_TOL and min_foot > -MARGIN_TOL and min_guard > -MARGIN_TOL and bounds_ok)

@@ -82,6 +82,10 @@ class Task:
         Foot constraints at the base hinge, or None for a robot without feet.
     N, T
         Collocation intervals and horizon (s).
+    q_lower, q_upper
+        Joint bounds (rad) replacing the model's, or None to use the model's.
+    ground
+        Whether there is a ground at y = 0 (its penetration is then reported).
     """
 
     name: str
@@ -94,6 +98,9 @@ class Task:
     foot: Foot | None = field(default_factory=Foot)
     N: int = 100
     T: float = 5.0
+    q_lower: tuple[float, ...] | None = None
+    q_upper: tuple[float, ...] | None = None
+    ground: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.N, (int, np.integer)) or self.N < 1:

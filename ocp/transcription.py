@@ -13,6 +13,7 @@ f[..., 0] the tangential and f[..., 1] the normal force.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -81,16 +82,35 @@ def layout(model: Model, task: Task, contacts: str, inactive: str) -> Layout:
     return Layout(model.nq, task.N, force_points, guard_points, contacts == "augmented")
 
 
-def interval_function(model: Model, task: Task, lay: Layout, pseudo_static: bool) -> ca.Function:
-    """One collocation interval: residuals, foot margins and running costs at its midpoint."""
-    nq, dt = model.nq, task.T / task.N
+def interval_parameters(task: Task) -> np.ndarray:
+    """Numbers the interval Function takes as its input ``p`` (see :func:`interval_function`).
+
+    They are inputs rather than constants so that one compiled library serves every N, T,
+    weight and contact parameter of a task family.
+    """
+    c, foot = task.contact, task.foot
+    foot_values = (foot.a01, foot.a02, foot.mu) if foot is not None else (0.0, 0.0, 0.0)
+    return np.array([task.T / task.N, *task.weights.u, task.weights.qdd, c.F0, c.kappa, c.mu, c.xdot_ref, *foot_values])
+
+
+def interval_function(model: Model, lay: Layout, pseudo_static: bool, foot: bool) -> ca.Function:
+    """One collocation interval: residuals, foot margins and running costs at its midpoint.
+
+    Inputs q0, q1, v0, v1, u (nq each), f (2 x n_forces, augmented only) and p =
+    [dt, W_u (nq), W_qdd, F0, kappa, mu, xdot_ref, a01, a02, mu_foot].
+    """
+    nq = model.nq
     q0, q1, v0, v1, u = (ca.SX.sym(s, nq) for s in ("q0", "q1", "v0", "v1", "u"))
     f_var = ca.SX.sym("f", 2, lay.n_forces if lay.augmented else 0)
+    p = ca.SX.sym("p", nq + 9)
+    dt, w_u, w_qdd = p[0], p[1:1 + nq], p[1 + nq]
+    contact = SimpleNamespace(F0=p[nq + 2], kappa=p[nq + 3], mu=p[nq + 4], xdot_ref=p[nq + 5])
+    a01, a02, mu_foot = p[nq + 6], p[nq + 7], p[nq + 8]
     qm, vm, am = (q0 + q1) / 2, (v0 + v1) / 2, (v1 - v0) / dt
 
     points, velocities = model.points(qm), model.point_velocities(qm, vm)
     modelled = ca.horzcat(*[
-        contact_forces(points[1, k], velocities[0, k], task.contact) for k in lay.force_points
+        contact_forces(points[1, k], velocities[0, k], contact) for k in lay.force_points
     ]) if lay.n_forces else ca.SX(2, 0)
     f = f_var if lay.augmented else modelled
     f_all = ca.SX.zeros(2, model.n_points)
@@ -113,27 +133,35 @@ def interval_function(model: Model, task: Task, lay: Layout, pseudo_static: bool
 
     # Hinge reaction from the whole-body balance (Section 4.1.3): m (a_C - g) - sum f.
     hinge = model.total_mass * (com_acc - ca.DM(model.gravity_vector)) - ca.sum2(f_all)
-    if task.foot is not None:
-        ft, fn, mu = hinge[0], hinge[1], task.foot.mu
-        outputs.append(ca.vertcat(fn, mu * fn - ft, mu * fn + ft, u[0] + task.foot.a01 * fn, task.foot.a02 * fn - u[0]))
+    if foot:
+        ft, fn = hinge[0], hinge[1]
+        outputs.append(ca.vertcat(fn, mu_foot * fn - ft, mu_foot * fn + ft, u[0] + a01 * fn, a02 * fn - u[0]))
         names.append("foot")
-    w = task.weights
-    outputs.append(ca.vertcat(ca.bilin(ca.diag(ca.DM(w.u)), u, u) * dt, w.qdd * ca.sumsqr(v1 - v0) / dt))
+    outputs.append(ca.vertcat(ca.dot(w_u, u * u) * dt, w_qdd * ca.sumsqr(v1 - v0) / dt))
     names.append("cost")
     outputs.append(hinge)
     names.append("hinge")
-    return ca.Function("interval", [q0, q1, v0, v1, u, f_var], outputs, ["q0", "q1", "v0", "v1", "u", "f"], names)
+    return ca.Function("interval", [q0, q1, v0, v1, u, f_var, p], outputs,
+                       ["q0", "q1", "v0", "v1", "u", "f", "p"], names)
+
+
+def node_parameters(task: Task) -> np.ndarray:
+    """(4, N+1) values of the node Function's ``p``: dt, W_qd, W_H and the (1 - t/T) factor."""
+    N = task.N
+    relax = 1 - np.arange(N + 1) / N
+    fixed = np.array([task.T / N, task.weights.qd, task.weights.hand])[:, None].repeat(N + 1, axis=1)
+    return np.vstack([fixed, relax[None, :]])
 
 
 def node_function(model: Model, task: Task, lay: Layout) -> ca.Function:
     """One grid node: velocity and hand-height costs, and the heights of guarded points."""
-    dt = task.T / task.N
-    q, v, relax = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nq), ca.SX.sym("relax")
+    q, v, p = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nq), ca.SX.sym("p", 4)
+    dt, w_qd, w_hand, relax = p[0], p[1], p[2], p[3]
     heights = model.points(q)[1, :]
     hand = heights[model.point_index(task.hand)] if task.hand else 0
-    cost = ca.vertcat(task.weights.qd * ca.sumsqr(v) * dt, task.weights.hand * hand**2 * relax * dt)
+    cost = ca.vertcat(w_qd * ca.sumsqr(v) * dt, w_hand * hand**2 * relax * dt)
     guard = ca.vertcat(*[heights[k] for k in lay.guard_points]) if lay.guard_points else ca.SX(0, 1)
-    return ca.Function("node", [q, v, relax], [cost, guard], ["q", "v", "relax"], ["cost", "guard"])
+    return ca.Function("node", [q, v, p], [cost, guard], ["q", "v", "p"], ["cost", "guard"])
 
 
 @dataclass
@@ -151,6 +179,8 @@ class NLP:
     rows: dict[str, np.ndarray]
     interval: ca.Function
     node: ca.Function
+    interval_params: np.ndarray
+    node_params: np.ndarray
 
     @property
     def lbg(self) -> np.ndarray:
@@ -165,9 +195,10 @@ class NLP:
         b = self.layout.unpack(x)
         N = self.layout.N
         f = b["f"].reshape(-1, 2).T if self.layout.augmented else np.zeros((2, 0))
-        out = self.interval.map(N)(b["q"][:-1].T, b["q"][1:].T, b["v"][:-1].T, b["v"][1:].T, b["u"].T, f)
+        out = self.interval.map(N)(b["q"][:-1].T, b["q"][1:].T, b["v"][:-1].T, b["v"][1:].T, b["u"].T, f,
+                                   self.interval_params)
         out = {k: np.array(v).T for k, v in zip(self.interval.name_out(), out)}
-        cost, guard = self.node.map(N + 1)(b["q"].T, b["v"].T, 1 - np.arange(N + 1) / N)
+        cost, guard = self.node.map(N + 1)(b["q"].T, b["v"].T, self.node_params)
         out["node_cost"], out["guard"] = np.array(cost).T, np.array(guard).T
         return out
 
@@ -177,9 +208,10 @@ def build(model: Model, task: Task, contacts: str = "augmented", inactive: str =
     """Transcribe ``task`` for ``model`` into an NLP (see the module docstring for the layout)."""
     check_task(model, task)
     lay = layout(model, task, contacts, inactive)
-    interval = interval_function(model, task, lay, pseudo_static)
+    interval = interval_function(model, lay, pseudo_static, foot=task.foot is not None)
     node = node_function(model, task, lay)
-    N, nq, nf = task.N, model.nq, lay.n_forces
+    N, nq = task.N, model.nq
+    p_interval, p_node = interval_parameters(task), node_parameters(task)
 
     # Global indices of every block entry, time-major like Layout.pack.
     offsets, start = {}, 0
@@ -190,8 +222,9 @@ def build(model: Model, task: Task, contacts: str = "augmented", inactive: str =
     i_f = offsets["f"] if lay.augmented else np.zeros((N, 0), dtype=int)
 
     # The interval stage: z = [q_i, q_i+1, v_i, v_i+1, u_i, f_i].
-    z_parts = [ca.SX.sym(name, *interval.size_in(k)) for k, name in enumerate(interval.name_in())]
-    outs = dict(zip(interval.name_out(), interval(*z_parts)))
+    z_parts = [ca.SX.sym(name, *interval.size_in(k)) for k, name in enumerate(interval.name_in()[:-1])]
+    p_sym = ca.SX.sym("p", interval.size_in(6)[0])
+    outs = dict(zip(interval.name_out(), interval(*z_parts, p_sym)))
     kinds = ["dynamics", "kinematics"] + (["force_model"] if lay.augmented else []) + (["foot"] if task.foot else [])
     g_int = ca.vertcat(*[outs[k] for k in kinds])
     row_kind = np.concatenate([[k] * outs[k].numel() for k in kinds])
@@ -199,21 +232,21 @@ def build(model: Model, task: Task, contacts: str = "augmented", inactive: str =
     ub_int = np.where(equality, 0.0, np.inf)[:, None].repeat(N, axis=1)
     interval_stage = Stage(
         name="interval",
-        z=ca.vertcat(*[ca.vec(zp) for zp in z_parts]), p=ca.SX(0, 1),
+        z=ca.vertcat(*[ca.vec(zp) for zp in z_parts]), p=p_sym,
         g=g_int, c=ca.sum1(outs["cost"]),
         index=np.hstack([iq[:-1], iq[1:], iv[:-1], iv[1:], iu, i_f]).T,
-        params=np.zeros((0, N)),
+        params=p_interval[:, None].repeat(N, axis=1),
         lbg=np.zeros_like(ub_int), ubg=ub_int,
     )
 
-    # The node stage: z = [q_k, v_k], p = the (1 - t/T) relaxation of the hand-height cost.
-    qn, vn, relax = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("relax")
-    node_cost, guard = node(qn, vn, relax)
+    # The node stage: z = [q_k, v_k], p = [dt, W_qd, W_H, 1 - t_k/T].
+    qn, vn, pn = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("p", 4)
+    node_cost, guard = node(qn, vn, pn)
     lb_node = np.zeros((guard.numel(), N + 1))
     lb_node[:, [0, N]] = -np.inf  # the fixed end postures are not guarded
     node_stage = Stage(
-        name="node", z=ca.vertcat(qn, vn), p=relax, g=guard, c=ca.sum1(node_cost),
-        index=np.hstack([iq, iv]).T, params=(1 - np.arange(N + 1) / N)[None, :],
+        name="node", z=ca.vertcat(qn, vn), p=pn, g=guard, c=ca.sum1(node_cost),
+        index=np.hstack([iq, iv]).T, params=p_node,
         lbg=lb_node, ubg=np.full_like(lb_node, np.inf),
     )
 
@@ -226,20 +259,35 @@ def build(model: Model, task: Task, contacts: str = "augmented", inactive: str =
     if guard.numel():
         rows["guard"] = block.row_offsets["node"] + np.arange(guard.numel() * (N + 1))
     lbx, ubx = bounds(model, task, lay)
-    return NLP(block=block, lbx=lbx, ubx=ubx, layout=lay, rows=rows, interval=interval, node=node)
+    return NLP(block=block, lbx=lbx, ubx=ubx, layout=lay, rows=rows, interval=interval, node=node,
+               interval_params=p_interval[:, None].repeat(N, axis=1), node_params=p_node)
+
+
+def joint_bounds(model: Model, task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """The task's joint bounds if it sets them, else the model's (rad)."""
+    lower = model.q_lower if task.q_lower is None else np.asarray(task.q_lower, dtype=float)
+    upper = model.q_upper if task.q_upper is None else np.asarray(task.q_upper, dtype=float)
+    for label, b in (("q_lower", lower), ("q_upper", upper)):
+        if b.shape != (model.nq,):
+            raise ValueError(f"{label} has {b.size} entries, {model.name} has {model.nq} joints")
+    if np.any(lower > upper):
+        j = int(np.argmax(lower > upper))
+        raise ValueError(f"infeasible bounds: q_{j + 1} lower bound {lower[j]:.4g} is above its upper bound {upper[j]:.4g}")
+    return lower, upper
 
 
 def check_task(model: Model, task: Task) -> None:
     """Errors that name what is wrong with a task for this model."""
+    lower, upper = joint_bounds(model, task)
     for label, q in (("start", task.start), ("goal", task.goal)):
         q = np.asarray(q, dtype=float)
         if q.shape != (model.nq,):
             raise ValueError(f"{label} posture has {q.size} angles, {model.name} has {model.nq} joints")
-        low, high = q < model.q_lower - 1e-12, q > model.q_upper + 1e-12
+        low, high = q < lower - 1e-12, q > upper + 1e-12
         for j in np.flatnonzero(low | high):
             raise ValueError(
                 f"{label} posture is out of bounds: q_{j + 1} = {np.degrees(q[j]):.3f} deg is outside "
-                f"[{np.degrees(model.q_lower[j]):.1f}, {np.degrees(model.q_upper[j]):.1f}] deg"
+                f"[{np.degrees(lower[j]):.1f}, {np.degrees(upper[j]):.1f}] deg"
             )
     for name in task.contacts:
         model.point_index(name)
@@ -253,8 +301,9 @@ def bounds(model: Model, task: Task, lay: Layout) -> tuple[np.ndarray, np.ndarra
     """Variable bounds: Table 4.1 on every q, fixed start and goal at rest."""
     N, nq = task.N, model.nq
     inf = np.inf
-    lo = {"q": np.tile(model.q_lower, (N + 1, 1)), "v": np.full((N + 1, nq), -inf), "u": np.full((N, nq), -inf)}
-    hi = {"q": np.tile(model.q_upper, (N + 1, 1)), "v": np.full((N + 1, nq), inf), "u": np.full((N, nq), inf)}
+    lower, upper = joint_bounds(model, task)
+    lo = {"q": np.tile(lower, (N + 1, 1)), "v": np.full((N + 1, nq), -inf), "u": np.full((N, nq), -inf)}
+    hi = {"q": np.tile(upper, (N + 1, 1)), "v": np.full((N + 1, nq), inf), "u": np.full((N, nq), inf)}
     for arr in (lo, hi):
         arr["q"][0], arr["q"][N] = task.start, task.goal
         arr["v"][0] = arr["v"][N] = 0.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import asdict
 
 import casadi as ca
 import numpy as np
@@ -94,7 +95,8 @@ def solve(
         task = task.with_options(**changes)
     model = model or robot.humanoid(backend)
     options = {"contacts": contacts, "inactive": inactive, "pseudo_static": pseudo_static, "warm_start": warm_start,
-               "N": task.N, "T": task.T, "ipopt": dict(ipopt or {})}
+               "N": task.N, "T": task.T, "ipopt": dict(ipopt or {}),
+               "foot": asdict(task.foot) if task.foot is not None else None}
 
     phases, x, duals = [], None, None
     stages = [("pseudo_static", True), ("dynamic", False)] if pseudo_static else [("dynamic", False)]

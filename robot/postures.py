@@ -3,10 +3,11 @@
 The thesis's Figure 4.1 is not in its text, so the postures are built from what it says:
 
 - standing: upright, arms hanging, hands 0.79 m above the ground (the thesis quotes 0.77 m);
-- supine: on the back, knees up with the shank at 60 degrees, hips on the ground, trunk flat,
-  arms stretched overhead with the hands on the ground beyond the head (with the hands beside
-  the hips no contact would lie beyond the centre of mass, and the ankle torque bound could not
-  be met);
+- supine: face up, knees up with the shank at 60 degrees, hips on the ground, trunk reclined at
+  60 degrees and propped on straight arms whose hands rest on the ground behind the hips. The
+  thesis places "the hips and the hands exactly on the floor" and has the hands hold still
+  while the hips approach the feet; with the trunk flat and the hands beside the hips no contact
+  would lie beyond the centre of mass and the ankle torque bound could not be met;
 - prone: face down, shank flat with the knee on the ground, thigh and trunk in one straight
   line, upper arm vertical with the elbow on the ground and the forearm flat ahead of it.
 
@@ -36,6 +37,7 @@ POSTURES = ("standing", "supine", "prone")
 CONTACTS = {"standing": (), "supine": ("hip", "hand"), "prone": ("knee", "elbow", "hand")}
 
 SUPINE_SHANK_ANGLE = math.radians(60.0)
+SUPINE_TRUNK_ANGLE = math.radians(60.0)
 
 
 def _relative(theta: list[float], params: HumanoidParams) -> np.ndarray:
@@ -63,7 +65,14 @@ def nominal(name: str, params: HumanoidParams | None = None) -> np.ndarray:
         if knee_height > a[1]:
             raise ValueError("supine posture: the thigh is too short to bring the hip to the ground")
         t2 = -math.asin(knee_height / a[1])  # thigh down to the hip, away from the feet
-        theta = [t1, t2, 0.0, 0.0, 0.0]
+        # Trunk reclined, leaning back on straight arms whose hands rest on the ground behind.
+        t3 = SUPINE_TRUNK_ANGLE
+        shoulder_height = a[2] * math.sin(t3)
+        arm = a[3] + a[4]
+        if shoulder_height > arm:
+            raise ValueError("supine posture: the arms are too short to reach the ground")
+        t4 = -math.atan2(shoulder_height, math.sqrt(arm**2 - shoulder_height**2))
+        theta = [t1, t2, t3, t4, t4]
     elif name == "prone":
         # Body line rising from the knee so that a vertical upper arm puts the elbow on the ground.
         alpha = math.asin(a[3] / (a[1] + a[2]))

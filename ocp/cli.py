@@ -53,9 +53,41 @@ def _solve(args: argparse.Namespace) -> int:
     out = result.save(args.out)
     print(result.summary())
     print(f"wrote {out / 'result.npz'} and {out / 'result.json'}")
+    if args.figures:
+        from viz import write_outputs
+
+        paths = write_outputs(result, out)
+        print(f"wrote {len(paths)} figures and the animation: {', '.join(p.name for p in paths)}")
     if not result.success:
         print(f"getup solve: {args.task} did not converge: {result.status}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from ocp.result import Result
+    from viz import write_outputs
+
+    result = Result.load(args.result)
+    paths = write_outputs(result, args.out or args.result)
+    for path in paths:
+        print(f"wrote {path}")
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    import time
+
+    from ocp.result import Result
+    from viz.animation import show
+
+    result = Result.load(args.result)
+    show(result, open_browser=args.open)
+    print(f"playing {result.task}; serving for {args.seconds:g} s (Ctrl-C to stop)")
+    try:
+        time.sleep(args.seconds)
+    except KeyboardInterrupt:
+        pass
     return 0
 
 
@@ -89,7 +121,20 @@ def main(argv: list[str] | None = None) -> int:
     verbosity.add_argument("--verbose", dest="verbose", action="store_true", default=None, help="print Ipopt's iterations")
     verbosity.add_argument("--quiet", dest="verbose", action="store_false", help="print only the summary")
     solve.add_argument("--out", type=Path, required=True, help="output folder")
+    solve.add_argument("--no-figures", dest="figures", action="store_false",
+                       help="write only the Result, not its figures and animation")
     solve.set_defaults(run=_solve)
+
+    plot = sub.add_parser("plot", help="write the figures and the offline animation of a saved Result")
+    plot.add_argument("result", type=Path, help="folder written by `getup solve`")
+    plot.add_argument("--out", type=Path, default=None, help="output folder (default: the Result's)")
+    plot.set_defaults(run=_plot)
+
+    show = sub.add_parser("show", help="play a saved Result in a live meshcat viewer")
+    show.add_argument("result", type=Path, help="folder written by `getup solve`")
+    show.add_argument("--open", action="store_true", help="open the viewer in a browser")
+    show.add_argument("--seconds", type=_positive_float, default=3600.0, help="how long to serve (default 3600)")
+    show.set_defaults(run=_show)
 
     args = parser.parse_args(argv)
     try:

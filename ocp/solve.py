@@ -96,7 +96,8 @@ def solve(
     model = model or robot.humanoid(backend)
     options = {"contacts": contacts, "inactive": inactive, "pseudo_static": pseudo_static, "warm_start": warm_start,
                "N": task.N, "T": task.T, "ipopt": dict(ipopt or {}),
-               "foot": asdict(task.foot) if task.foot is not None else None}
+               "foot": asdict(task.foot) if task.foot is not None else None,
+               "urdf": str(model.urdf_path) if model.urdf_path is not None else None}
 
     phases, x, duals = [], None, None
     stages = [("pseudo_static", True), ("dynamic", False)] if pseudo_static else [("dynamic", False)]

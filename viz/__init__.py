@@ -1,1 +1,19 @@
-"""Meshcat animations and the thesis's figures for solved trajectories (see issue 4)."""
+"""Meshcat animations and the thesis's figures for solved trajectories.
+
+Everything here takes a :class:`ocp.result.Result`, never solver internals; meshcat is imported
+only when an animation is asked for.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def write_outputs(result, directory: str | Path) -> list[Path]:
+    """Every figure (PNG) and the offline animation (``animation.html``) of a Result."""
+    from viz.animation import export_html
+    from viz.figures import write_all
+
+    paths = write_all(result, directory)
+    paths.append(export_html(result, Path(directory) / "animation.html"))
+    return paths

@@ -16,9 +16,9 @@ FRAME_PERIOD = 0.71  # s between stick figures, as in Figures 4.3, 4.8, 4.13 and
 
 
 def _frames(result, period: float) -> np.ndarray:
-    """Node indices closest to 0, period, 2 period, ... and always the last node."""
+    """Node indices nearest to 0, period, 2 period, ... and always the last node."""
     times = np.arange(0.0, result.t[-1] + 1e-9, period)
-    idx = np.unique(np.searchsorted(result.t, times - 1e-9).clip(0, len(result.t) - 1))
+    idx = np.abs(result.t[None, :] - times[:, None]).argmin(axis=1)
     return np.unique(np.append(idx, len(result.t) - 1))
 
 

@@ -1,0 +1,160 @@
+"""meshcat animations of a Result: live in a browser, or as one self-contained offline HTML page.
+
+The humanoid is drawn by Pinocchio's ``MeshcatVisualizer`` from the URDF's visual boxes, with the
+ground and one arrow per active contact whose length follows the contact force. Both outputs
+carry the same meshcat animation (real time, looping): :func:`show` sends it to a meshcat server,
+:func:`export_html` records the same commands and embeds them, with meshcat's viewer, in a page.
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+from pathlib import Path
+
+import numpy as np
+
+FPS = 30
+FORCE_SCALE = 1.0 / 1000.0  # m of arrow per N
+ROOT = "world"
+
+
+class _Recorder:
+    """Stands in for a meshcat window: keeps the commands instead of sending them to a server."""
+
+    def __init__(self):
+        self.commands: list[bytes] = []
+
+    def send(self, command) -> None:
+        import umsgpack
+
+        self.commands.append(umsgpack.packb(command.lower()))
+
+    def close(self) -> None:
+        pass
+
+
+def _urdf_path(result) -> Path:
+    from robot.urdf import HUMANOID_URDF
+
+    path = result.options.get("urdf")
+    return Path(path) if path else HUMANOID_URDF
+
+
+def _resample(result, fps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joint angles at ``fps`` frames per second, and the contact forces and points there."""
+    times = np.arange(0.0, result.t[-1] + 1e-9, 1.0 / fps)
+    q = np.column_stack([np.interp(times, result.t, result.q[:, j]) for j in range(result.q.shape[1])])
+    tm = (result.t[1:] + result.t[:-1]) / 2
+    forces = np.stack([[np.interp(times, tm, result.forces[:, k, c]) for c in range(2)]
+                       for k in range(result.forces.shape[1])], axis=0)  # (P, 2, frames)
+    points = np.stack([[np.interp(times, result.t, result.points[:, c, k]) for c in range(2)]
+                       for k in range(result.points.shape[2])], axis=0)  # (P, 2, frames)
+    return q, forces, points
+
+
+def _arrow(point: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, float]:
+    """Transform of a unit cylinder (along y) drawn from ``point`` along ``force``, and its length."""
+    length = max(float(np.hypot(*force)) * FORCE_SCALE, 1e-4)
+    angle = math.atan2(-force[0], force[1])  # rotates +y onto the force direction
+    c, s = math.cos(angle), math.sin(angle)
+    direction = np.array([-s, c])
+    centre = point + direction * length / 2
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:2, 3] = centre
+    return T, length
+
+
+def _draw(vis, result, fps: int) -> None:
+    """Scene and animation of ``result`` on meshcat visualizer ``vis``."""
+    import meshcat.geometry as g
+    import meshcat.transformations as tf
+    import pinocchio as pin
+    from meshcat.animation import Animation
+    from pinocchio.visualize import MeshcatVisualizer
+
+    urdf = _urdf_path(result)
+    model, _, visual_model = pin.buildModelsFromUrdf(str(urdf), geometry_types=[pin.GeometryType.COLLISION, pin.GeometryType.VISUAL])
+    if model.nq != result.q.shape[1]:
+        raise ValueError(f"{urdf} has {model.nq} joints but the Result has {result.q.shape[1]}")
+    # The robot moves in the x-y plane with y up; meshcat's world has z up.
+    vis[ROOT].set_transform(tf.rotation_matrix(math.pi / 2, [1, 0, 0]))
+    viz = MeshcatVisualizer(model, visual_model, visual_model)
+    viz.initViewer(viewer=vis, loadModel=False)
+    viz.loadViewerModel(rootNodeName=f"{ROOT}/humanoid")
+    vis[f"{ROOT}/ground"].set_object(g.Box([8.0, 0.02, 1.0]), g.MeshLambertMaterial(color=0x888888, opacity=0.6))
+    vis[f"{ROOT}/ground"].set_transform(tf.translation_matrix([0.0, -0.011, 0.0]))
+    active = [result.point_names.index(n) for n in result.active]
+    for k in active:
+        vis[f"{ROOT}/forces/{result.point_names[k]}"].set_object(
+            g.Cylinder(1.0, 0.012), g.MeshLambertMaterial(color=0xCC2222))
+
+    data, visual_data = model.createData(), visual_model.createData()
+    q, forces, points = _resample(result, fps)
+    anim = Animation(default_framerate=fps)
+    for i in range(q.shape[0]):
+        pin.forwardKinematics(model, data, q[i])
+        pin.updateGeometryPlacements(model, data, visual_model, visual_data)
+        with anim.at_frame(vis, i) as frame:
+            for obj, placement in zip(visual_model.geometryObjects, visual_data.oMg):
+                frame[viz.getViewerNodeName(obj, pin.GeometryType.VISUAL)].set_transform(placement.homogeneous)
+            for k in active:
+                T, length = _arrow(points[k, :, i], forces[k, :, i])
+                node = frame[f"{ROOT}/forces/{result.point_names[k]}"]
+                node.set_transform(T)
+                node.set_property("scale", "vector3", [1.0, length, 1.0])
+    vis.set_animation(anim, play=True, repetitions=1000)
+    # Look at the plane of motion from the side (meshcat's camera frame is y-up, z towards us).
+    vis["/Cameras/default"].set_transform(tf.translation_matrix([0.2, 0.0, 0.6]))
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, 0.2, 2.8])
+    vis["/Grid"].set_property("visible", False)
+    vis["/Axes"].set_property("visible", False)
+
+
+_PAGE = """<!DOCTYPE html>
+<html>
+<head><meta charset="utf-8"><title>{title}</title>
+<style>body {{ margin: 0; }} #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<script>{viewer}</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+var commands = [{commands}];
+commands.forEach(function (c) {{
+  var bytes = Uint8Array.from(atob(c), function (ch) {{ return ch.charCodeAt(0); }});
+  viewer.handle_command_bytearray(bytes);
+}});
+</script>
+</body>
+</html>
+"""
+
+
+def export_html(result, path: str | Path, fps: int = FPS) -> Path:
+    """Write the animation as one HTML file that plays offline (meshcat's viewer inlined)."""
+    import meshcat
+
+    recorder = _Recorder()
+    vis = meshcat.Visualizer(window=recorder)
+    _draw(vis, result, fps)
+    viewer_js = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
+    commands = ",\n".join(f'"{base64.b64encode(c).decode()}"' for c in recorder.commands)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(_PAGE.format(title=f"getup: {result.task}", viewer=viewer_js, commands=commands))
+    return path
+
+
+def show(result, fps: int = FPS, open_browser: bool = False):
+    """Play the animation in a live meshcat viewer (starts a meshcat server on localhost)."""
+    import meshcat
+
+    vis = meshcat.Visualizer()
+    _draw(vis, result, fps)
+    print(f"meshcat viewer: {vis.url()}")
+    if open_browser:
+        vis.open()
+    return vis

@@ -57,7 +57,7 @@ def _solve(args: argparse.Namespace) -> int:
         from viz import write_outputs
 
         paths = write_outputs(result, out)
-        print(f"wrote {len(paths)} figures and the animation: {', '.join(p.name for p in paths)}")
+        print(f"wrote {', '.join(p.name for p in paths)} into {out}")
     if not result.success:
         print(f"getup solve: {args.task} did not converge: {result.status}", file=sys.stderr)
         return 1

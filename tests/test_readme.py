@@ -33,3 +33,16 @@ def test_readme_graph_sizes_are_current(models):
         line = next(l for l in text.splitlines() if l.startswith(f"| {label} |"))
         numbers = [int(x) for x in re.findall(r"\b\d+\b", line.split("|", 2)[2])]
         assert numbers[:4] == [*cf[name], *pn[name]], f"README row '{label}' is out of date"
+
+
+def test_readme_posture_shifts_are_current(models):
+    import math
+
+    from robot import postures
+
+    text = README.read_text()
+    for name in postures.POSTURES:
+        line = next(l for l in text.splitlines() if l.startswith(f"| {name} |"))
+        _, shift = postures.nearest_feasible(models["closed_form"], postures.nominal(name), postures.CONTACTS[name])
+        expected = "0" if shift == 0 else f"{math.degrees(shift):+.3f}°".replace("-", "−")
+        assert f"| {expected} |" in line, f"README posture row '{name}' is out of date ({expected})"

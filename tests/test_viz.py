@@ -120,4 +120,4 @@ def test_live_viewer_receives_the_scene_and_animation(result):
         # Five link boxes, the ground, the force arrows and the animation.
         assert scene.count("handle_command_bytearray") >= 5 + 1 + len(result.active) + 1
     finally:
-        vis.window.server_proc.kill() if getattr(vis.window, "server_proc", None) else None
+        vis.window.server_proc.kill()  # show() started this server

@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
 
     solve = sub.add_parser("solve", help="solve a task and write its Result")
     solve.add_argument("task", help="task name (see `getup tasks`)")
-    solve.add_argument("--backend", choices=("closed_form", "pinocchio"), default="closed_form")
+    solve.add_argument("--backend", choices=("closed_form", "pinocchio", "lagrange"), default="closed_form")
     solve.add_argument("--contacts", choices=("embedded", "augmented"), default="augmented")
     solve.add_argument("--inactive", choices=("minimal", "all", "guard"), default="minimal",
                        help="non-active points: ignore (M1), give them forces (M2) or keep them above ground (M3)")

@@ -12,7 +12,7 @@ from robot.model import Model
 from robot.params import HumanoidParams
 from robot.urdf import HUMANOID_URDF
 
-BACKENDS = ("closed_form", "pinocchio")
+BACKENDS = ("closed_form", "pinocchio", "lagrange")
 
 
 def humanoid(backend: str = "closed_form", params: HumanoidParams | None = None) -> Model:
@@ -21,8 +21,9 @@ def humanoid(backend: str = "closed_form", params: HumanoidParams | None = None)
     Parameters
     ----------
     backend
-        ``"closed_form"`` (the thesis's hand-derived formulas) or ``"pinocchio"`` (Pinocchio's
-        algorithms on the URDF, evaluated on casadi.SX).
+        ``"closed_form"`` (the thesis's hand-derived formulas), ``"pinocchio"`` (Pinocchio's
+        algorithms on the URDF, evaluated on casadi.SX) or ``"lagrange"`` (energies
+        differentiated symbolically, as a computer-algebra derivation would).
     params
         Parameters; the thesis's (Table 3.1) by default.
     """
@@ -34,6 +35,10 @@ def humanoid(backend: str = "closed_form", params: HumanoidParams | None = None)
         from robot import pinocchio_backend
 
         return pinocchio_backend.humanoid(params)
+    if backend == "lagrange":
+        from robot import lagrange
+
+        return lagrange.build(params)
     raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
 
 

@@ -49,6 +49,25 @@ def graph_sizes(model: Model) -> dict[str, tuple[int, int]]:
     return {name: (getattr(model, name).n_nodes(), getattr(model, name).n_instructions()) for name in GRAPH_FUNCTIONS}
 
 
+def tree_size(f: ca.Function) -> int:
+    """Nodes of ``f``'s outputs written as expression trees, every shared subexpression repeated.
+
+    casadi's SX graph stores each subexpression once (``n_nodes``); a computer-algebra system
+    that prints or simplifies expressions works on the trees, whose size this counts.
+    """
+    size = {}  # work-vector slot -> tree size of the value it holds now
+    total = 0
+    for k in range(f.n_instructions()):
+        op, inputs, outputs = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
+        if op in (ca.OP_INPUT, ca.OP_CONST, ca.OP_PARAMETER):
+            size[outputs[0]] = 1
+        elif op == ca.OP_OUTPUT:
+            total += size[inputs[0]]
+        else:
+            size[outputs[0]] = 1 + sum(size[i] for i in inputs if i >= 0)
+    return total
+
+
 def dynamics_report(states: int = 100, seed: int = 0) -> str:
     """Text report: largest backend difference per Function, graph sizes, postures."""
     import robot

@@ -25,3 +25,15 @@ def test_bad_input_gives_a_message_not_a_traceback():
     assert out.returncode == 2
     assert "getup report: error: --states must be at least 1" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_tree_size_counts_shared_subexpressions_again():
+    import casadi as ca
+
+    from robot.report import tree_size
+
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    z = x + y
+    f = ca.Function("f", [x, y], [z + ca.sin(z)])  # the example of the thesis's Figure 3.1
+    assert tree_size(f) == 8  # +(+(x, y), sin(+(x, y))) written out
+    assert f.n_nodes() < tree_size(f)

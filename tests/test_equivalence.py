@@ -20,11 +20,12 @@ def states(models):
     return random_states(models["closed_form"], STATES, np.random.default_rng(7))
 
 
+@pytest.mark.parametrize("backend", [b for b in robot.BACKENDS if b != "pinocchio"])
 @pytest.mark.parametrize("name", [*INTERFACE, *(f"point_jacobian_{k}" for k in range(6))])
-def test_backends_agree(models, states, name):
-    cf, pn = (models[b].functions()[name] for b in robot.BACKENDS)
-    diff = np.max(np.abs(evaluate(cf, states) - evaluate(pn, states)))
-    assert diff < TOL, f"{name}: backends differ by {diff:.3e}"
+def test_backends_agree(models, states, name, backend):
+    ours, pn = (models[b].functions()[name] for b in (backend, "pinocchio"))
+    diff = np.max(np.abs(evaluate(ours, states) - evaluate(pn, states)))
+    assert diff < TOL, f"{name}: {backend} and pinocchio differ by {diff:.3e}"
 
 
 def test_report_helper_covers_every_function(models, states):

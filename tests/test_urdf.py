@@ -131,8 +131,8 @@ def test_unknown_point(tmp_path):
 
 
 def test_unknown_backend():
-    with pytest.raises(ValueError, match="unknown backend 'lagrange'; choose one of closed_form, pinocchio"):
-        robot.humanoid("lagrange")
+    with pytest.raises(ValueError, match="unknown backend 'kane'; choose one of closed_form, pinocchio, lagrange"):
+        robot.humanoid("kane")
 
 
 def test_wrong_shaped_state(model):

@@ -30,9 +30,12 @@ class Weights:
     def __post_init__(self) -> None:
         values = np.array([*self.u, self.qd, self.qdd, self.hand], dtype=float)
         if not np.all(np.isfinite(values)):
-            raise ValueError(f"cost weights must be finite, got W_u={self.u}, W_qd={self.qd}, W_qdd={self.qdd}, W_H={self.hand}")
+            raise ValueError(f"cost weights must be finite, got {self._described()}")
         if np.any(values < 0):
-            raise ValueError(f"cost weights must be non-negative, got W_u={self.u}, W_qd={self.qd}, W_qdd={self.qdd}, W_H={self.hand}")
+            raise ValueError(f"cost weights must be non-negative, got {self._described()}")
+
+    def _described(self) -> str:
+        return f"W_u={self.u}, W_qd={self.qd}, W_qdd={self.qdd}, W_H={self.hand}"
 
 
 @dataclass(frozen=True)

@@ -10,11 +10,9 @@ and the CoM acceleration from differentiating J_vC(q) v (eq. 3.1).
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
-from robot.model import Model
+from robot.model import Model, humanoid_model
 from robot.params import HumanoidParams
-from robot.urdf import HUMANOID_URDF
 
 
 class ClosedForm:
@@ -135,7 +133,6 @@ def build(params: HumanoidParams | None = None) -> Model:
     p = params or HumanoidParams()
     cf = ClosedForm(p)
     q, v, a = cf.q, cf.v, cf.a
-    tau = ca.SX.sym("tau", p.n)
     B = cf.mass_matrix()
     C = cf.coriolis_matrix(B)
     G = cf.gravity()
@@ -143,35 +140,8 @@ def build(params: HumanoidParams | None = None) -> Model:
     points = ca.horzcat(*[cf.position(i) for i in range(p.n + 1)])
     jacobians = [cf.jacobian(i) for i in range(p.n + 1)]
 
-    def fn(name, inputs, outputs, names_in, names_out):
-        return ca.Function(name, inputs, outputs, names_in, names_out)
-
-    return Model(
-        name="humanoid",
-        backend="closed_form",
-        nq=p.n,
-        point_names=p.point_names,
-        q_lower=np.array(p.q_lower),
-        q_upper=np.array(p.q_upper),
-        total_mass=p.total_mass,
-        gravity_vector=p.gravity,
-        mass_matrix=fn("mass_matrix", [q], [B], ["q"], ["M"]),
-        bias=fn("bias", [q, v], [h], ["q", "v"], ["h"]),
-        gravity=fn("gravity", [q], [G], ["q"], ["g"]),
-        coriolis_matrix=fn("coriolis_matrix", [q, v], [C], ["q", "v"], ["C"]),
-        inverse_dynamics=fn("inverse_dynamics", [q, v, a], [B @ a + h], ["q", "v", "a"], ["tau"]),
-        # A symbolic linear solve: the thesis's "state space form" of the equations of motion.
-        forward_dynamics=fn("forward_dynamics", [q, v, tau], [ca.solve(B, tau - h)], ["q", "v", "tau"], ["a"]),
-        points=fn("points", [q], [points], ["q"], ["p"]),
-        point_velocities=fn("point_velocities", [q, v], [ca.horzcat(*[J @ v for J in jacobians])], ["q", "v"], ["pdot"]),
-        com=fn("com", [q], [cf.com_position()], ["q"], ["c"]),
-        com_acceleration=fn("com_acceleration", [q, v, a], [cf.com_acceleration()], ["q", "v", "a"], ["c_ddot"]),
-        point_jacobians=tuple(fn(f"point_jacobian_{k}", [q], [J], ["q"], ["J"]) for k, J in enumerate(jacobians)),
-        params=p,
-        urdf_path=HUMANOID_URDF if p == HumanoidParams() else None,
-        extras={
-            "transforms": fn("transforms", [q], [cf.transform(i) for i in range(1, p.n + 1)], ["q"],
-                             [f"T0{i}" for i in range(1, p.n + 1)]),
-            "com_jacobian": fn("com_jacobian", [q], [cf.com_jacobian()], ["q"], ["J_c"]),
-        },
-    )
+    transforms = ca.Function("transforms", [q], [cf.transform(i) for i in range(1, p.n + 1)], ["q"],
+                             [f"T0{i}" for i in range(1, p.n + 1)])
+    com_jacobian = ca.Function("com_jacobian", [q], [cf.com_jacobian()], ["q"], ["J_c"])
+    return humanoid_model("closed_form", p, q, v, a, B, h, G, C, points, jacobians, cf.com_position(),
+                          cf.com_acceleration(), extras={"transforms": transforms, "com_jacobian": com_jacobian})

@@ -14,7 +14,7 @@ def test_report_compares_backends_and_prints_graph_sizes():
     out = run("report", "--states", "5")
     assert out.returncode == 0, out.stderr
     assert "Closed form vs Pinocchio at 5 random states" in out.stdout
-    line = next(l for l in out.stdout.splitlines() if l.strip().startswith("all"))
+    line = next(row for row in out.stdout.splitlines() if row.strip().startswith("all"))
     assert float(line.split()[-1]) < 1e-9
     assert "forward_dynamics" in out.stdout and "(ABA)" in out.stdout
     assert "supine" in out.stdout and "prone" in out.stdout

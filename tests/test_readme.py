@@ -7,7 +7,6 @@ import io
 import re
 from pathlib import Path
 
-import robot
 from robot.report import graph_sizes
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -30,7 +29,7 @@ def test_readme_graph_sizes_are_current(models):
             "bias C v + G": "bias", "forward dynamics": "forward_dynamics"}
     cf, pn = graph_sizes(models["closed_form"]), graph_sizes(models["pinocchio"])
     for label, name in rows.items():
-        line = next(l for l in text.splitlines() if l.startswith(f"| {label} |"))
+        line = next(row for row in text.splitlines() if row.startswith(f"| {label} |"))
         numbers = [int(x) for x in re.findall(r"\b\d+\b", line.split("|", 2)[2])]
         assert numbers[:4] == [*cf[name], *pn[name]], f"README row '{label}' is out of date"
 
@@ -42,7 +41,7 @@ def test_readme_posture_shifts_are_current(models):
 
     text = README.read_text()
     for name in postures.POSTURES:
-        line = next(l for l in text.splitlines() if l.startswith(f"| {name} |"))
+        line = next(row for row in text.splitlines() if row.startswith(f"| {name} |"))
         _, shift = postures.nearest_feasible(models["closed_form"], postures.nominal(name), postures.CONTACTS[name])
         expected = "0" if shift == 0 else f"{math.degrees(shift):+.3f}°".replace("-", "−")
         assert f"| {expected} |" in line, f"README posture row '{name}' is out of date ({expected})"

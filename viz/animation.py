@@ -75,7 +75,8 @@ def _draw(vis, result, fps: int) -> None:
     from pinocchio.visualize import MeshcatVisualizer
 
     urdf = _urdf_path(result)
-    model, _, visual_model = pin.buildModelsFromUrdf(str(urdf), geometry_types=[pin.GeometryType.COLLISION, pin.GeometryType.VISUAL])
+    kinds = [pin.GeometryType.COLLISION, pin.GeometryType.VISUAL]
+    model, _, visual_model = pin.buildModelsFromUrdf(str(urdf), geometry_types=kinds)
     if model.nq != result.q.shape[1]:
         raise ValueError(f"{urdf} has {model.nq} joints but the Result has {result.q.shape[1]}")
     # The robot moves in the x-y plane with y up; meshcat's world has z up.

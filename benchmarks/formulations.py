@@ -61,7 +61,7 @@ def main() -> int:
 
     model = robot.humanoid(args.backend)
     tasks = {name: humanoid_task(name).with_options(N=args.N) for name in TASK_NAMES}
-    total = len(TASK_NAMES) * 4 + 2 * 4 + len(robot.BACKENDS) * len(TASK_NAMES)
+    total = len(TASK_NAMES) * (4 + len(robot.BACKENDS) + 3) + 2 * 4
     done = 0
 
     def progress(label):
@@ -82,6 +82,15 @@ def main() -> int:
             result, medians = studies.timed(tasks[name], args.repeats, model=m)
             target.append((backend, name, result, sum(medians)))
             progress(f"{backend} {name}: {result.summary()}")
+    # Two settings we chose, and the thesis's future-work item of warm-starting the multipliers.
+    variants = {"default (monotone barrier)": {}, "adaptive barrier": {"ipopt": {"mu_strategy": "adaptive"}},
+                "warm-started multipliers": {"warm_start": True}}
+    option_rows = []
+    for label, options in variants.items():
+        for name in TASK_NAMES:
+            result, medians = studies.timed(tasks[name], args.repeats, model=model, **options)
+            option_rows.append((label, name, result, sum(medians)))
+            progress(f"{label} {name}: {result.summary()}")
     cold = cold_start("supine_to_standing")
 
     lines = [
@@ -102,6 +111,10 @@ def main() -> int:
               "| backend | task | iterations | solve time (s) | success |", "| --- | --- | --- | --- | --- |"]
     for backend, name, result, seconds in target:
         lines.append(f"| {backend} | {name} | {result.iterations} | {seconds:.2f} | {result.success} |")
+    lines += ["", "### Ipopt settings (PS+D, augmented, minimal)", "",
+              "| setting | task | iterations | solve time (s) | success |", "| --- | --- | --- | --- | --- |"]
+    for label, name, result, seconds in option_rows:
+        lines.append(f"| {label} | {name} | {result.iterations} | {seconds:.2f} | {result.success} |")
     lines += ["", f"First run in a fresh process with an empty derivative cache (`getup solve supine_to_standing"
               f" --backend pinocchio`, import, build, compile, both stages, saving): {cold:.1f} s.", ""]
     text = "\n".join(lines)

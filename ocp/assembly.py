@@ -103,7 +103,6 @@ class BlockNLP:
         grad_vals, grad_idx = [], []
         jac_vals, jac_rows, jac_cols = [], [], []
         hess_vals, hess_rows, hess_cols = [], [], []
-        self.row_offsets = {}
         row = 0
         lam_g = ca.MX.sym("lam_g", int(sum(s.g.numel() * s.count for s in stages)))
         for stage in stages:
@@ -117,7 +116,6 @@ class BlockNLP:
             g_parts.append(ca.vec(g_k))
             lbg.append(stage.lbg.T.ravel())
             ubg.append(stage.ubg.T.ravel())
-            self.row_offsets[stage.name] = row
             # Gradient: every piece adds into its variables.
             grad_vals.append(ca.vec(fn["grad"].map(K, *mapping)(Z, P)))
             grad_idx.append(stage.index.T.ravel())

@@ -11,7 +11,7 @@ import numpy as np
 import robot
 from ocp import transcription as tr
 from ocp.result import Phase, Result
-from ocp.tasks import Task, humanoid_task
+from ocp.tasks import ContactModel, Task, Weights, humanoid_task
 
 #: Ipopt settings used unless overridden: exact Hessian, MUMPS (the casadi wheel has no HSL).
 IPOPT_DEFAULTS = {
@@ -43,6 +43,8 @@ def solve(
     pseudo_static: bool = True,
     N: int | None = None,
     T: float | None = None,
+    weights: Weights | None = None,
+    contact: ContactModel | None = None,
     model: robot.Model | None = None,
     verbose: bool = False,
     ipopt: dict | None = None,
@@ -67,6 +69,8 @@ def solve(
         Solve first without inertial terms and warm-start the full dynamics from it (PS+D).
     N, T
         Intervals and horizon (s), overriding the task's.
+    weights, contact
+        Cost weights and smooth-contact parameters (kappa, xdot_ref, F0, mu), overriding the task's.
     model
         A :class:`robot.Model` to use instead of the humanoid.
     verbose
@@ -82,15 +86,14 @@ def solve(
         Start the dynamic stage of PS+D from the pseudo-static multipliers as well as its primal
         solution, with a small initial barrier parameter; the thesis starts from the primal only.
     task_changes
-        Other task fields to override, e.g. ``weights=...`` or ``contact=...``.
+        Other task fields to override, e.g. ``q_lower=...``.
     """
     if isinstance(task, str):
         task = humanoid_task(task)
     changes = dict(task_changes)
-    if N is not None:
-        changes["N"] = N
-    if T is not None:
-        changes["T"] = T
+    for name, value in (("N", N), ("T", T), ("weights", weights), ("contact", contact)):
+        if value is not None:
+            changes[name] = value
     if changes:
         task = task.with_options(**changes)
     model = model or robot.humanoid(backend)

@@ -5,7 +5,7 @@ Function describes a single interval (dynamics and kinematic residuals at the mi
 force residuals, foot constraints, running costs) and one a single node (velocity and hand-height
 costs, ground guards); both are mapped over the grid, so the NLP graph holds one copy of each.
 
-Decision variables come in named blocks, each time-major in :class:`Variables`:
+Decision variables come in named blocks, each time-major (see :class:`Layout`):
 q (N+1, nq), v (N+1, nq), u (N, nq) and, for augmented contacts, f (N, n_forces, 2) with
 f[..., 0] the tangential and f[..., 1] the normal force.
 """
@@ -25,8 +25,6 @@ from robot.model import Model
 
 CONTACT_MODES = ("embedded", "augmented")
 INACTIVE_POLICIES = ("minimal", "all", "guard")
-FOOT_CONSTRAINTS = ("normal force", "friction +", "friction -", "toe", "heel")
-COST_TERMS = ("L_u", "L_qd", "L_qdd", "L_yH")
 
 
 @dataclass(frozen=True)
@@ -166,17 +164,12 @@ def node_function(model: Model, task: Task, lay: Layout) -> ca.Function:
 
 @dataclass
 class NLP:
-    """An NLP ready for nlpsol, with what is needed to read its solution.
-
-    ``rows`` maps each kind of constraint (dynamics, kinematics, force_model, foot, guard) to its
-    indices in g.
-    """
+    """An NLP ready for nlpsol, with what is needed to read its solution."""
 
     block: BlockNLP
     lbx: np.ndarray
     ubx: np.ndarray
     layout: Layout
-    rows: dict[str, np.ndarray]
     interval: ca.Function
     node: ca.Function
     interval_params: np.ndarray
@@ -255,11 +248,8 @@ def build(model: Model, task: Task, contacts: str = "augmented", inactive: str =
     if compiled:
         functions = compile_functions(functions, log=log)
     block = BlockNLP(lay.n_variables, stages, functions, parallel=parallel)
-    rows = {k: np.flatnonzero(np.tile(row_kind == k, N)) for k in kinds}
-    if guard.numel():
-        rows["guard"] = block.row_offsets["node"] + np.arange(guard.numel() * (N + 1))
     lbx, ubx = bounds(model, task, lay)
-    return NLP(block=block, lbx=lbx, ubx=ubx, layout=lay, rows=rows, interval=interval, node=node,
+    return NLP(block=block, lbx=lbx, ubx=ubx, layout=lay, interval=interval, node=node,
                interval_params=p_interval[:, None].repeat(N, axis=1), node_params=p_node)
 
 

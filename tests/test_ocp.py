@@ -160,3 +160,28 @@ def test_cli_rejects_unknown_task(tmp_path):
     out = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", "cartwheel", "--out", str(tmp_path)],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "unknown task 'cartwheel'" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("contacts, inactive", [("augmented", "minimal"), ("embedded", "guard")])
+def test_assembled_derivatives_match_casadi_automatic_ones(models, tasks, rng, contacts, inactive):
+    """Gradient, constraint Jacobian and Lagrangian Hessian gathered from the per-interval pieces
+    equal casadi's own derivatives of the whole NLP."""
+    import casadi as ca
+
+    nlp = tr.build(models["closed_form"], tasks["supine_to_standing"].with_options(N=4), contacts, inactive,
+                   compiled=False)
+    block = nlp.block
+    x, f, g = block.problem["x"], block.problem["f"], block.problem["g"]
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    reference = ca.Function("ref", [x, lam_f, lam_g], [
+        ca.gradient(f, x), ca.jacobian(g, x), ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])])
+    x0 = tr.initial_guess(models["closed_form"], tasks["supine_to_standing"].with_options(N=4), nlp.layout)
+    x0 = x0 + 0.05 * rng.standard_normal(x0.size)
+    lf, lg = 0.7, rng.standard_normal(g.numel())
+    grad_ref, jac_ref, hess_ref = (np.array(ca.densify(m)) for m in reference(x0, lf, lg))
+    _, grad = block.options["grad_f"](x0, [])
+    _, jac = block.options["jac_g"](x0, [])
+    hess = block.options["hess_lag"](x0, [], lf, lg)
+    np.testing.assert_allclose(np.array(grad).ravel(), grad_ref.ravel(), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.array(ca.densify(jac)), jac_ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.array(ca.densify(hess)), hess_ref, rtol=1e-8, atol=1e-8)

@@ -112,6 +112,9 @@ def solve(
         solver = ca.nlpsol(f"{task.name}_{name}", "ipopt", nlp.block.problem,
                            {**_solver_options(verbose, extra), **nlp.block.options})
         build_time = time.perf_counter() - t0
+        if verbose:
+            print(f"== {task.name}: {name.replace('_', '-')} stage, {nlp.layout.n_variables} variables, "
+                  f"{nlp.lbg.size} constraints (built in {build_time:.1f} s) ==", flush=True)
         x0 = tr.initial_guess(model, task, nlp.layout) if x is None else x
         t1 = time.perf_counter()
         sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **(duals or {}))

@@ -39,7 +39,7 @@ def _tasks(args: argparse.Namespace) -> int:
 
 
 def _solve(args: argparse.Namespace) -> int:
-    from ocp.solve import solve
+    from ocp.solver import solve
     from ocp.tasks import TASK_NAMES
 
     if args.task not in TASK_NAMES:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import statistics
 from dataclasses import replace
 
-from ocp.solve import solve
+from ocp.solver import solve
 from ocp.tasks import Weights
 
 COLUMNS = [("embedded", "D"), ("embedded", "PS+D"), ("augmented", "D"), ("augmented", "PS+D")]

@@ -11,7 +11,7 @@ import pytest
 import robot
 from ocp import transcription as tr
 from ocp.result import Result
-from ocp.solve import solve
+from ocp.solver import solve
 from ocp.tasks import TASK_NAMES, Task, Weights, humanoid_task
 from robot.urdf import example_robot_urdf
 

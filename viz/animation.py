@@ -107,8 +107,8 @@ def _draw(vis, result, fps: int) -> None:
                 node.set_property("scale", "vector3", [1.0, length, 1.0])
     vis.set_animation(anim, play=True, repetitions=1000)
     # Look at the plane of motion from the side (meshcat's camera frame is y-up, z towards us).
-    vis["/Cameras/default"].set_transform(tf.translation_matrix([0.2, 0.0, 0.6]))
-    vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, 0.2, 2.8])
+    vis["/Cameras/default"].set_transform(tf.translation_matrix([0.0, 0.0, 0.6]))
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, 0.0, 2.4])
     vis["/Grid"].set_property("visible", False)
     vis["/Axes"].set_property("visible", False)
 

@@ -115,7 +115,7 @@ def solve(
         if verbose:
             print(f"== {task.name}: {name.replace('_', '-')} stage, {nlp.layout.n_variables} variables, "
                   f"{nlp.lbg.size} constraints (built in {build_time:.1f} s) ==", flush=True)
-        x0 = tr.initial_guess(model, task, nlp.layout) if x is None else x
+        x0 = nlp.initial_guess() if x is None else x
         t1 = time.perf_counter()
         sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **(duals or {}))
         wall_time = time.perf_counter() - t1
@@ -151,7 +151,7 @@ def _result(model, task: Task, nlp: tr.NLP, x: np.ndarray, phases, options) -> R
     q, v, u = blocks["q"], blocks["v"], blocks["u"]
     out = nlp.readout(x)
     per_point = np.zeros((task.N, model.n_points, 2))
-    forces = blocks["f"] if lay.augmented else tr.modelled_forces(model, task, lay, q, v)
+    forces = blocks["f"] if lay.augmented else out["contact"]
     for j, k in enumerate(lay.force_points):
         per_point[:, k] = forces[:, j]
     points = np.array(model.points.map(task.N + 1)(q.T)).reshape(2, model.n_points, task.N + 1, order="F")
@@ -166,11 +166,9 @@ def _result(model, task: Task, nlp: tr.NLP, x: np.ndarray, phases, options) -> R
     min_foot = float(np.min(foot)) if foot.size else np.inf
     guard = out["guard"][1:-1]
     min_guard = float(np.min(guard)) if guard.size else np.inf
-    active = [model.point_index(name) for name in task.contacts]
-    others = [k for k in range(1, model.n_points) if k not in active]  # O_0 is the hinge itself
     heights = points[:, 1, :] if task.ground else np.zeros_like(points[:, 1, :])
-    penetration = float(max(0.0, -np.min(heights[:, active], initial=0.0)))
-    inactive_penetration = float(max(0.0, -np.min(heights[:, others], initial=0.0)))
+    penetration = float(max(0.0, -np.min(heights[:, list(lay.active)], initial=0.0)))
+    inactive_penetration = float(max(0.0, -np.min(heights[:, list(lay.others)], initial=0.0)))
     # Ipopt relaxes bounds by bound_relax_factor (1e-8, relative) while it iterates.
     slack = 1e-7 * (1 + np.abs(nlp.lbx[np.isfinite(nlp.lbx)]).max(initial=0))
     bounds_ok = bool(np.all(x >= nlp.lbx - slack) and np.all(x <= nlp.ubx + slack))

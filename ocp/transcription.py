@@ -33,6 +33,8 @@ class Layout:
 
     nq: int
     N: int
+    active: tuple[int, ...]  # points with an active contact
+    others: tuple[int, ...]  # every other point but the base point O_0, which is the hinge itself
     force_points: tuple[int, ...]
     guard_points: tuple[int, ...]
     augmented: bool
@@ -57,9 +59,9 @@ class Layout:
         return np.concatenate([np.asarray(blocks[k], dtype=float).reshape(-1) for k in self.sizes])
 
     def unpack(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """Time-major blocks from the flat NLP vector."""
+        """Time-major blocks from the flat NLP vector (``unpack(arange(n))`` gives the indices)."""
         out, start = {}, 0
-        x = np.asarray(x, dtype=float).ravel()
+        x = np.asarray(x).ravel()
         for key, shape in self.sizes.items():
             size = int(np.prod(shape))
             out[key] = x[start:start + size].reshape(shape)
@@ -73,11 +75,10 @@ def layout(model: Model, task: Task, contacts: str, inactive: str) -> Layout:
     if inactive not in INACTIVE_POLICIES:
         raise ValueError(f"unknown inactive-contact policy {inactive!r}; choose one of {', '.join(INACTIVE_POLICIES)}")
     active = tuple(model.point_index(name) for name in task.contacts)
-    # Every point but the base point O_0, which is the hinge itself.
     others = tuple(k for k in range(1, model.n_points) if k not in active)
     force_points = tuple(sorted(active + others)) if inactive == "all" else active
     guard_points = others if inactive == "guard" else ()
-    return Layout(model.nq, task.N, force_points, guard_points, contacts == "augmented")
+    return Layout(model.nq, task.N, active, others, force_points, guard_points, contacts == "augmented")
 
 
 def interval_parameters(task: Task) -> np.ndarray:
@@ -137,8 +138,8 @@ def interval_function(model: Model, lay: Layout, pseudo_static: bool, foot: bool
         names.append("foot")
     outputs.append(ca.vertcat(ca.dot(w_u, u * u) * dt, w_qdd * ca.sumsqr(v1 - v0) / dt))
     names.append("cost")
-    outputs.append(hinge)
-    names.append("hinge")
+    outputs += [hinge, ca.vec(modelled)]
+    names += ["hinge", "contact"]  # contact: the contact model's forces at the midpoint
     return ca.Function("interval", [q0, q1, v0, v1, u, f_var, p], outputs,
                        ["q0", "q1", "v0", "v1", "u", "f", "p"], names)
 
@@ -166,14 +167,13 @@ def node_function(model: Model, task: Task, lay: Layout) -> ca.Function:
 class NLP:
     """An NLP ready for nlpsol, with what is needed to read its solution."""
 
+    task: Task
     block: BlockNLP
     lbx: np.ndarray
     ubx: np.ndarray
     layout: Layout
     interval: ca.Function
     node: ca.Function
-    interval_params: np.ndarray
-    node_params: np.ndarray
 
     @property
     def lbg(self) -> np.ndarray:
@@ -188,12 +188,28 @@ class NLP:
         b = self.layout.unpack(x)
         N = self.layout.N
         f = b["f"].reshape(-1, 2).T if self.layout.augmented else np.zeros((2, 0))
+        interval_stage, node_stage = self.block.stages
         out = self.interval.map(N)(b["q"][:-1].T, b["q"][1:].T, b["v"][:-1].T, b["v"][1:].T, b["u"].T, f,
-                                   self.interval_params)
+                                   interval_stage.params)
         out = {k: np.array(v).T for k, v in zip(self.interval.name_out(), out)}
-        cost, guard = self.node.map(N + 1)(b["q"].T, b["v"].T, self.node_params)
+        out["contact"] = out["contact"].reshape(N, self.layout.n_forces, 2)
+        cost, guard = self.node.map(N + 1)(b["q"].T, b["v"].T, node_stage.params)
         out["node_cost"], out["guard"] = np.array(cost).T, np.array(guard).T
         return out
+
+    def initial_guess(self) -> np.ndarray:
+        """Section 4.1.4: joint angles interpolated linearly, zero torques, forces of that motion."""
+        task, lay, N = self.task, self.layout, self.layout.N
+        s = np.linspace(0.0, 1.0, N + 1)[:, None]
+        start, goal = np.asarray(task.start), np.asarray(task.goal)
+        q = start + s * (goal - start)
+        v = np.tile((goal - start) / task.T, (N + 1, 1))
+        v[0] = v[-1] = 0.0
+        guess = {"q": q, "v": v, "u": np.zeros((N, lay.nq))}
+        if lay.augmented:
+            guess["f"] = np.zeros((N, lay.n_forces, 2))
+            guess["f"] = self.readout(lay.pack(guess))["contact"]
+        return lay.pack(guess)
 
 
 def build(model: Model, task: Task, contacts: str = "augmented", inactive: str = "minimal",
@@ -204,15 +220,11 @@ def build(model: Model, task: Task, contacts: str = "augmented", inactive: str =
     interval = interval_function(model, lay, pseudo_static, foot=task.foot is not None)
     node = node_function(model, task, lay)
     N, nq = task.N, model.nq
-    p_interval, p_node = interval_parameters(task), node_parameters(task)
 
-    # Global indices of every block entry, time-major like Layout.pack.
-    offsets, start = {}, 0
-    for key, shape in lay.sizes.items():
-        offsets[key] = start + np.arange(int(np.prod(shape))).reshape(shape[0], -1)
-        start += int(np.prod(shape))
-    iq, iv, iu = offsets["q"], offsets["v"], offsets["u"]
-    i_f = offsets["f"] if lay.augmented else np.zeros((N, 0), dtype=int)
+    # Global index of every block entry, time-major like Layout.pack.
+    index = lay.unpack(np.arange(lay.n_variables))
+    iq, iv, iu = index["q"], index["v"], index["u"]
+    i_f = index["f"].reshape(N, -1) if lay.augmented else np.zeros((N, 0), dtype=int)
 
     # The interval stage: z = [q_i, q_i+1, v_i, v_i+1, u_i, f_i].
     z_parts = [ca.SX.sym(name, *interval.size_in(k)) for k, name in enumerate(interval.name_in()[:-1])]
@@ -228,7 +240,7 @@ def build(model: Model, task: Task, contacts: str = "augmented", inactive: str =
         z=ca.vertcat(*[ca.vec(zp) for zp in z_parts]), p=p_sym,
         g=g_int, c=ca.sum1(outs["cost"]),
         index=np.hstack([iq[:-1], iq[1:], iv[:-1], iv[1:], iu, i_f]).T,
-        params=p_interval[:, None].repeat(N, axis=1),
+        params=interval_parameters(task)[:, None].repeat(N, axis=1),
         lbg=np.zeros_like(ub_int), ubg=ub_int,
     )
 
@@ -239,7 +251,7 @@ def build(model: Model, task: Task, contacts: str = "augmented", inactive: str =
     lb_node[:, [0, N]] = -np.inf  # the fixed end postures are not guarded
     node_stage = Stage(
         name="node", z=ca.vertcat(qn, vn), p=pn, g=guard, c=ca.sum1(node_cost),
-        index=np.hstack([iq, iv]).T, params=p_node,
+        index=np.hstack([iq, iv]).T, params=node_parameters(task),
         lbg=lb_node, ubg=np.full_like(lb_node, np.inf),
     )
 
@@ -249,8 +261,7 @@ def build(model: Model, task: Task, contacts: str = "augmented", inactive: str =
         functions = compile_functions(functions, log=log)
     block = BlockNLP(lay.n_variables, stages, functions, parallel=parallel)
     lbx, ubx = bounds(model, task, lay)
-    return NLP(block=block, lbx=lbx, ubx=ubx, layout=lay, interval=interval, node=node,
-               interval_params=p_interval[:, None].repeat(N, axis=1), node_params=p_node)
+    return NLP(task=task, block=block, lbx=lbx, ubx=ubx, layout=lay, interval=interval, node=node)
 
 
 def joint_bounds(model: Model, task: Task) -> tuple[np.ndarray, np.ndarray]:
@@ -301,28 +312,3 @@ def bounds(model: Model, task: Task, lay: Layout) -> tuple[np.ndarray, np.ndarra
         lo["f"] = np.full((N, lay.n_forces, 2), -inf)
         hi["f"] = np.full((N, lay.n_forces, 2), inf)
     return lay.pack(lo), lay.pack(hi)
-
-
-def initial_guess(model: Model, task: Task, lay: Layout) -> np.ndarray:
-    """Section 4.1.4: joint angles interpolated linearly, zero torques, forces of that motion."""
-    N = task.N
-    s = np.linspace(0.0, 1.0, N + 1)[:, None]
-    start, goal = np.asarray(task.start), np.asarray(task.goal)
-    q = start + s * (goal - start)
-    v = np.tile((goal - start) / task.T, (N + 1, 1))
-    v[0] = v[-1] = 0.0
-    guess = {"q": q, "v": v, "u": np.zeros((N, model.nq))}
-    if lay.augmented:
-        guess["f"] = modelled_forces(model, task, lay, q, v)
-    return lay.pack(guess)
-
-
-def modelled_forces(model: Model, task: Task, lay: Layout, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Contact-model forces at the interval midpoints of a trajectory, shape (N, n_forces, 2)."""
-    qs, vs = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nq)
-    p, pd = model.points(qs), model.point_velocities(qs, vs)
-    forces = ca.horzcat(*[contact_forces(p[1, k], pd[0, k], task.contact) for k in lay.force_points]) \
-        if lay.n_forces else ca.SX(2, 0)
-    fn = ca.Function("forces", [qs, vs], [ca.vec(forces)]).map(task.N)
-    qm, vm = (q[1:] + q[:-1]) / 2, (v[1:] + v[:-1]) / 2
-    return np.array(fn(qm.T, vm.T)).T.reshape(task.N, lay.n_forces, 2)

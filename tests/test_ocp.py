@@ -175,7 +175,7 @@ def test_assembled_derivatives_match_casadi_automatic_ones(models, tasks, rng, c
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
     reference = ca.Function("ref", [x, lam_f, lam_g], [
         ca.gradient(f, x), ca.jacobian(g, x), ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])])
-    x0 = tr.initial_guess(models["closed_form"], tasks["supine_to_standing"].with_options(N=4), nlp.layout)
+    x0 = nlp.initial_guess()
     x0 = x0 + 0.05 * rng.standard_normal(x0.size)
     lf, lg = 0.7, rng.standard_normal(g.numel())
     grad_ref, jac_ref, hess_ref = (np.array(ca.densify(m)) for m in reference(x0, lf, lg))

@@ -25,7 +25,7 @@ import casadi as ca
 
 import robot
 from ocp import studies
-from ocp.tasks import TASK_NAMES, humanoid_task
+from ocp.humanoid import TASK_NAMES, humanoid_task
 
 
 def cold_start(task: str) -> float:

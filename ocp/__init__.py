@@ -1,15 +1,21 @@
-"""Midpoint-rule collocation of getting-up tasks into NLPs, solved with Ipopt.
+"""Direct collocation of contact-rich tasks into parametric NLPs, solved with Ipopt.
 
 >>> import ocp
->>> result = ocp.solve("supine_to_standing", backend="pinocchio")  # doctest: +SKIP
+>>> problem = ocp.Problem("supine_to_standing", backend="pinocchio")  # doctest: +SKIP
+>>> result = problem.solve(weights={"L_yH": 500.0})                   # doctest: +SKIP
 
-``ocp.tasks`` holds tasks as plain data, ``ocp.transcription`` builds the NLP from any
-:class:`robot.Model`, ``ocp.assembly`` gathers its derivatives, ``ocp.solver`` runs Ipopt and
-``ocp.result`` holds the :class:`Result`.
+``ocp.tasks`` and ``ocp.terms`` hold tasks as data made of named terms, ``ocp.humanoid`` the
+humanoid's tasks, ``ocp.transcriptions`` the schemes and ``ocp.contacts`` the contact
+formulations, ``ocp.formulation`` what they share, ``ocp.assembly`` the block-structured NLP,
+``ocp.problem`` the parametric :class:`Problem` and ``ocp.result`` the :class:`Result`.
 """
 
+from ocp.humanoid import TASK_NAMES, FootConstraint, Weights, humanoid_task
+from ocp.problem import Problem
 from ocp.result import Result
 from ocp.solver import solve
-from ocp.tasks import TASK_NAMES, Task, Weights, humanoid_task
+from ocp.tasks import Task
+from ocp.terms import Acceleration, PointHeight, Torque, Velocity
 
-__all__ = ["TASK_NAMES", "Result", "Task", "Weights", "humanoid_task", "solve"]
+__all__ = ["TASK_NAMES", "Acceleration", "FootConstraint", "PointHeight", "Problem", "Result", "Task", "Torque",
+           "Velocity", "Weights", "humanoid_task", "solve"]

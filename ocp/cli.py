@@ -1,22 +1,52 @@
-"""The ``getup`` command line: list tasks, solve them, report on the dynamics backends."""
+"""The ``getup`` command line: list tasks, solve them, report on the dynamics backends.
+
+Exit codes (README, "Exit codes"): 0 success, 1 the solve did not converge (its Result is still
+written, marked FAILED), 2 bad input, 3 the output could not be written, 130 interrupted.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
 import sys
 from pathlib import Path
 
+from ocp.storage import FIGURE_FILES, RESULT_FILES, OutputError, staged
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+DID_NOT_CONVERGE, BAD_INPUT, CANNOT_WRITE, INTERRUPTED = 1, 2, 3, 130
+
+
+def _integer(text: str, least: int, what: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < least:
+        raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
     return value
 
 
+def _positive_int(text: str) -> int:
+    return _integer(text, 1, "a positive integer")
+
+
+def _nonnegative_int(text: str) -> int:
+    return _integer(text, 0, "a non-negative integer")
+
+
+def _folder(text: str) -> Path:
+    if not text.strip():  # Path("") is the current folder: never what was meant
+        raise argparse.ArgumentTypeError("must name a folder, got ''")
+    return Path(text)
+
+
 def _positive_float(text: str) -> float:
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
     if not math.isfinite(value) or value <= 0:
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value
@@ -30,7 +60,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _tasks(args: argparse.Namespace) -> int:
-    from ocp.tasks import BENCHMARKS
+    from ocp.humanoid import BENCHMARKS
 
     for name, (start, goal, contacts, w) in BENCHMARKS.items():
         print(f"{name:<20s} {start} -> {goal}; contacts {', '.join(contacts)}; "
@@ -40,27 +70,33 @@ def _tasks(args: argparse.Namespace) -> int:
 
 def _solve(args: argparse.Namespace) -> int:
     from ocp.solver import solve
-    from ocp.tasks import TASK_NAMES
+    from ocp.humanoid import TASK_NAMES
 
     if args.task not in TASK_NAMES:
         raise ValueError(f"unknown task {args.task!r}; `getup tasks` lists them: {', '.join(TASK_NAMES)}")
     verbose = sys.stdout.isatty() if args.verbose is None else args.verbose
-    result = solve(
-        args.task, backend=args.backend, contacts=args.contacts, inactive=args.inactive,
-        pseudo_static=args.pseudo_static, N=args.N, T=args.T, verbose=verbose,
-        warm_start=args.warm_start, compiled=not args.no_compile,
-    )
-    out = result.save(args.out)
+    out = args.out
+    # --out is checked and locked before the solve, so that nothing is solved only to be lost;
+    # the old folder stays as it was until everything new is written.
+    with staged(out) as stage:
+        result = solve(
+            args.task, backend=args.backend, contacts=args.contacts, inactive=args.inactive,
+            pseudo_static=args.pseudo_static, N=args.N, T=args.T, verbose=verbose,
+            warm_start=args.warm_start, compiled=not args.no_compile,
+        )
+        with _named_as(stage, out):
+            result.save(stage)  # a failed solve is written too: its figures and page say FAILED
+            if args.figures:
+                from viz import write_outputs
+
+                figures = write_outputs(result, stage)
     print(result.summary())
     print(f"wrote {out / 'result.npz'} and {out / 'result.json'}")
     if args.figures:
-        from viz import write_outputs
-
-        paths = write_outputs(result, out)
-        print(f"wrote {', '.join(p.name for p in paths)} into {out}")
+        print(f"wrote {', '.join(p.name for p in figures)} into {out}")
     if not result.success:
         print(f"getup solve: {args.task} did not converge: {result.status}", file=sys.stderr)
-        return 1
+        return DID_NOT_CONVERGE
     return 0
 
 
@@ -68,11 +104,48 @@ def _plot(args: argparse.Namespace) -> int:
     from ocp.result import Result
     from viz import write_outputs
 
-    result = Result.load(args.result)
-    paths = write_outputs(result, args.out or args.result)
+    out = args.out or args.result
+    result = Result.load(args.result)  # a missing or corrupt Result is reported before anything is written
+    into_own = _identity(out) == _identity(args.result)
+    with staged(out, replaces=FIGURE_FILES) as stage:
+        if into_own:
+            result = Result.load(out)  # again, under the lock: the figures match the Result beside them
+        elif any((out / name).exists() for name in RESULT_FILES):
+            raise ValueError(f"{out} holds another saved Result, which these figures would not match; "
+                             "plot into another folder or into the Result's own")
+        with _named_as(stage, out):
+            paths = write_outputs(result, stage)
     for path in paths:
-        print(f"wrote {path}")
+        print(f"wrote {out / path.name}")
     return 0
+
+
+@contextlib.contextmanager
+def _named_as(stage: Path, out: Path):
+    """Write errors in the staging folder as OutputErrors that name the files as the user does."""
+    try:
+        yield
+    except OSError as err:
+        err = OutputError.from_oserror(err.filename or stage, err)
+        raise OutputError(err.errno, str(err).replace(str(stage), str(out))) from None
+
+
+def _output_of(args: argparse.Namespace) -> Path | None:
+    """The folder a command writes into, if any."""
+    if args.command == "solve":
+        return args.out
+    if args.command == "plot":
+        return args.out or args.result
+    return None
+
+
+def _identity(path) -> tuple[int, int] | None:
+    """Which folder is at ``path`` now (None if none): tells whether an interrupted run replaced it."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
 
 
 def _show(args: argparse.Namespace) -> int:
@@ -96,8 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
 
     report = sub.add_parser("report", help="compare the two dynamics backends and print their casadi graph sizes")
-    report.add_argument("--states", type=int, default=100, help="random states to compare (default 100)")
-    report.add_argument("--seed", type=int, default=0, help="seed of the random states (default 0)")
+    report.add_argument("--states", type=_positive_int, default=100, help="random states to compare (default 100)")
+    report.add_argument("--seed", type=_nonnegative_int, default=0, help="seed of the random states (default 0)")
     report.set_defaults(run=_report)
 
     tasks = sub.add_parser("tasks", help="list the benchmark tasks")
@@ -120,28 +193,40 @@ def main(argv: list[str] | None = None) -> int:
     verbosity = solve.add_mutually_exclusive_group()
     verbosity.add_argument("--verbose", dest="verbose", action="store_true", default=None, help="print Ipopt's iterations")
     verbosity.add_argument("--quiet", dest="verbose", action="store_false", help="print only the summary")
-    solve.add_argument("--out", type=Path, required=True, help="output folder")
+    solve.add_argument("--out", type=_folder, required=True,
+                       help="output folder (replaced as a whole when everything is written)")
     solve.add_argument("--no-figures", dest="figures", action="store_false",
                        help="write only the Result, not its figures and animation")
     solve.set_defaults(run=_solve)
 
     plot = sub.add_parser("plot", help="write the figures and the offline animation of a saved Result")
-    plot.add_argument("result", type=Path, help="folder written by `getup solve`")
-    plot.add_argument("--out", type=Path, default=None, help="output folder (default: the Result's)")
+    plot.add_argument("result", type=_folder, help="folder written by `getup solve`")
+    plot.add_argument("--out", type=_folder, default=None, help="output folder (default: the Result's)")
     plot.set_defaults(run=_plot)
 
     show = sub.add_parser("show", help="play a saved Result in a live meshcat viewer")
-    show.add_argument("result", type=Path, help="folder written by `getup solve`")
+    show.add_argument("result", type=_folder, help="folder written by `getup solve`")
     show.add_argument("--open", action="store_true", help="open the viewer in a browser")
     show.add_argument("--seconds", type=_positive_float, default=3600.0, help="how long to serve (default 3600)")
     show.set_defaults(run=_show)
 
-    args = parser.parse_args(argv)
+    args = parser.parse_args(argv)  # argument errors exit 2 here, naming the argument
+    out = _output_of(args)
+    before = _identity(out) if out else None
     try:
         return args.run(args)
+    except KeyboardInterrupt:
+        where = ""
+        if out:
+            where = f"; {out} left as it was" if _identity(out) == before else f" after {out} was written"
+        print(f"getup {args.command}: interrupted{where}", file=sys.stderr)
+        return INTERRUPTED
+    except OutputError as err:
+        print(f"getup {args.command}: could not write output: {err}", file=sys.stderr)
+        return CANNOT_WRITE
     except (ValueError, FileNotFoundError, ImportError, RuntimeError) as err:
         print(f"getup {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        return BAD_INPUT
 
 
 if __name__ == "__main__":

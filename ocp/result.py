@@ -1,14 +1,16 @@
-"""The solution of a task as plain, time-major arrays, with save, load and validation."""
+"""The solution of a task as plain, time-major arrays, with save, load, sampling and validation."""
 
 from __future__ import annotations
 
+import io
 import json
 from dataclasses import asdict, dataclass, field, fields
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-ARRAYS = ("t", "q", "v", "u", "forces", "hinge", "foot_margins", "points")
+SCHEMA = 2  # version of result.json; 1 had no "schema" key (and no definition, model, grids)
 
 
 @dataclass
@@ -20,8 +22,26 @@ class Phase:
     success: bool
     iterations: int
     wall_time: float  # s, wall time of the Ipopt call
-    build_time: float  # s, building the NLP and the solver
+    build_time: float  # s, outside the Ipopt call: building (when not cached), packing, reading out
     timings: dict = field(default_factory=dict)  # Ipopt's t_wall_* statistics, s
+
+
+@lru_cache(maxsize=1)
+def _versions() -> tuple:
+    from importlib import metadata
+
+    out = []
+    for name in ("getup-trajopt", "casadi", "pin", "numpy"):
+        try:
+            out.append((name, metadata.version(name)))
+        except metadata.PackageNotFoundError:
+            out.append((name, "not installed"))
+    return tuple(out)
+
+
+def versions() -> dict[str, str]:
+    """Versions of what a Result depends on (read once per process)."""
+    return dict(_versions())
 
 
 @dataclass
@@ -32,15 +52,23 @@ class Result:
 
     - ``t`` (N+1,): node times, s; ``q``, ``v`` (N+1, nq): rad, rad/s;
     - ``u`` (N, nq): torques on each interval, N m;
-    - ``forces`` (N, P, 2): contact force [tangential, normal] on every point at each interval
-      midpoint, N (zero for points without contact);
-    - ``hinge`` (N, 2): ground reaction on the feet through the ankle hinge, N;
+    - ``forces`` (N, P, 2): contact force [tangential, normal] on every point on each interval,
+      N (zero for points without contact);
+    - ``hinge`` (N, 2): ground reaction on the fixed base (the humanoid's feet, through the
+      ankle hinge), N;
     - ``foot_margins`` (N, 5): the foot constraints as values that must be >= 0 (normal force,
-      two friction-cone sides, toe and heel centre-of-pressure limits), N and N m;
+      two friction-cone sides, toe and heel centre-of-pressure limits), N and N m; (N, 0)
+      without feet;
     - ``points`` (N+1, 2, P): positions of the points, m.
 
-    ``costs`` holds each cost term (L_u, L_qd, L_qdd, L_yH); ``phases`` each Ipopt run.
+    ``grids`` names the time grid of each array (``times(name)`` gives its times and
+    ``sample(t)`` the values at any time, by the transcription's own interpolation);
+    ``costs`` holds each cost term by name (L_u, L_qd, L_qdd, L_yH); ``phases`` each Ipopt run;
+    ``definition`` the whole task, ``model`` the robot (its URDF text, to redraw it anywhere),
+    ``options`` the formulation and solver options, ``versions`` the packages.
     """
+
+    ARRAYS = ("t", "q", "v", "u", "forces", "hinge", "foot_margins", "points")
 
     task: str
     backend: str
@@ -58,11 +86,15 @@ class Result:
     costs: dict
     phases: list[Phase]
     validation: dict = field(default_factory=dict)
+    definition: object = None  # the ocp.Task solved (None for a result of schema 1)
+    model: dict = field(default_factory=dict)
+    versions: dict = field(default_factory=dict)
+    grids: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
         """True when every Ipopt phase converged and the validation passed."""
-        return all(p.success for p in self.phases) and bool(self.validation.get("ok", False))
+        return bool(self.phases) and all(p.success for p in self.phases) and bool(self.validation.get("ok", False))
 
     @property
     def status(self) -> str:
@@ -76,59 +108,134 @@ class Result:
     def solve_time(self) -> float:
         return sum(p.wall_time for p in self.phases)
 
+    @property
+    def transcription(self):
+        from ocp.transcriptions import transcription
+
+        return transcription(self.options.get("transcription", "midpoint"))
+
+    def _grid(self, name: str) -> str:
+        default = "nodes" if name in ("t", "q", "v", "points") else "intervals"  # schema 1: midpoint
+        return self.grids.get(name, default)
+
+    def times(self, name: str) -> np.ndarray:
+        """Times (s) of the array ``name`` (``"u"``, ``"forces"``, ...)."""
+        return self.transcription.times(self._grid(name), self.t)
+
+    def sample(self, t, names=("q", "v", "u", "forces", "points")) -> dict[str, np.ndarray]:
+        """The arrays ``names`` at times ``t`` (s), by the transcription's interpolation."""
+        values = {k: getattr(self, k) for k in names}
+        return self.transcription.sample(values, {k: self._grid(k) for k in names}, self.t, t)
+
     def summary(self) -> str:
         phases = " + ".join(f"{p.name} {p.iterations} it {p.wall_time:.2f} s ({p.status})" for p in self.phases)
         total = sum(self.costs.values())
         shares = ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in self.costs.items()) if total else ""
         v = self.validation
-        return (
+        nan = float("nan")
+        text = (
             f"{self.task} [{self.backend}, {self.options.get('contacts')}, {self.options.get('inactive')}, "
             f"{'PS+D' if self.options.get('pseudo_static') else 'D'}]: "
             f"{'success' if self.success else 'FAILED'}; {phases}; cost {total:.4g} ({shares}); "
-            f"defect {v.get('max_defect', float('nan')):.1e}, foot margin {v.get('min_foot_margin', float('nan')):.3g}, "
-            f"penetration {1000 * v.get('max_penetration', float('nan')):.1f} mm "
-            f"(other points {1000 * v.get('max_inactive_penetration', float('nan')):.1f} mm)"
+            f"defect {_num(v.get('max_defect'), nan):.1e}, foot margin {_num(v.get('min_foot_margin'), nan):.3g}, "
+            f"penetration {1000 * _num(v.get('max_penetration'), nan):.1f} mm "
+            f"(other points {1000 * _num(v.get('max_inactive_penetration'), nan):.1f} mm)"
         )
+        if v.get("notes"):
+            text += "; " + "; ".join(v["notes"])
+        return text
 
     # -- persistence ------------------------------------------------------------------------
 
     def save(self, directory: str | Path) -> Path:
-        """Write ``result.npz`` (arrays) and ``result.json`` (everything else) into ``directory``."""
-        directory = Path(directory)
-        directory.mkdir(parents=True, exist_ok=True)
-        np.savez(directory / "result.npz", **{k: getattr(self, k) for k in ARRAYS})
-        meta = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ARRAYS}
+        """Write ``result.npz`` (arrays) and ``result.json`` (everything else) into ``directory``,
+        atomically: a reader sees the old result or the new one, never a mix."""
+        from ocp.storage import dumps_json, staged, write_atomic
+
+        meta = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in self.ARRAYS}
         meta["phases"] = [asdict(p) for p in self.phases]
-        meta["success"] = self.success
-        (directory / "result.json").write_text(json.dumps(meta, indent=2, default=_json_default))
+        meta["definition"] = self.definition.to_dict() if self.definition is not None else None
+        meta = {"schema": SCHEMA, **meta, "success": self.success}
+        text = dumps_json(meta)
+        directory = Path(directory)
+        arrays = io.BytesIO()
+        np.savez(arrays, **{k: getattr(self, k) for k in self.ARRAYS})
+        with staged(directory, replaces={"result.npz", "result.json"}) as stage:
+            write_atomic(stage / "result.npz", arrays.getvalue())  # errors name the file and the reason
+            write_atomic(stage / "result.json", text)
         return directory
 
     @classmethod
     def load(cls, directory: str | Path) -> "Result":
-        """Read a Result written by :meth:`save`; errors name the missing or corrupt file."""
+        """Read a Result written by :meth:`save` (this schema or an older one); errors name the
+        missing or corrupt file or field."""
         directory = Path(directory)
         meta_path, arrays_path = directory / "result.json", directory / "result.npz"
+        if not directory.is_dir():
+            raise FileNotFoundError(f"not a saved Result: {directory} is not a folder")
         for path in (meta_path, arrays_path):
             if not path.is_file():
                 raise FileNotFoundError(f"not a saved Result: {path} is missing")
         try:
             meta = json.loads(meta_path.read_text())
+        except (ValueError, UnicodeDecodeError) as err:
+            raise ValueError(f"corrupt Result: {meta_path} is not JSON ({err})") from None
+        try:
             with np.load(arrays_path) as data:
-                arrays = {k: data[k] for k in ARRAYS}
-        except (ValueError, KeyError, OSError) as err:
-            raise ValueError(f"corrupt Result in {directory}: {err}") from None
+                missing = [k for k in cls.ARRAYS if k not in data.files]
+                if missing:
+                    raise ValueError(f"corrupt Result: {arrays_path} has no array(s) {missing}")
+                arrays = {k: data[k] for k in cls.ARRAYS}
+        except (OSError, EOFError, ValueError, KeyError) as err:
+            if str(err).startswith("corrupt Result"):
+                raise
+            raise ValueError(f"corrupt Result: cannot read {arrays_path} ({err})") from None
+        return cls._from_parts(meta, arrays, meta_path)
+
+    @classmethod
+    def _from_parts(cls, meta, arrays: dict, source) -> "Result":
+        if not isinstance(meta, dict):
+            raise ValueError(f"corrupt Result: {source} holds a JSON {type(meta).__name__}, not an object")
+        meta = dict(meta)
+        schema = meta.pop("schema", 1)
+        if schema not in (1, SCHEMA):
+            raise ValueError(f"{source} has result schema {schema}; this getup reads schemas 1 to {SCHEMA}")
         meta.pop("success", None)
-        meta["phases"] = [Phase(**p) for p in meta["phases"]]
-        meta["point_names"] = tuple(meta["point_names"])
-        meta["active"] = tuple(meta["active"])
-        return cls(**meta, **arrays)
+        names = {f.name for f in fields(cls)} - set(cls.ARRAYS)
+        required = ("task", "backend", "options", "point_names", "active", "costs", "phases")
+        missing = [k for k in required if k not in meta]
+        if missing:
+            raise ValueError(f"corrupt Result: {source} has no field(s) {missing}")
+        unknown = sorted(set(meta) - names)
+        if unknown:
+            raise ValueError(f"corrupt Result: {source} has unknown field(s) {unknown}")
+        try:
+            meta["phases"] = [Phase(**p) for p in meta["phases"]]
+        except TypeError as err:
+            raise ValueError(f"corrupt Result: a phase in {source} is malformed ({err})") from None
+        meta["point_names"], meta["active"] = tuple(meta["point_names"]), tuple(meta["active"])
+        if meta.get("definition") is not None:
+            from ocp.tasks import Task
+
+            meta["definition"] = Task.from_dict(meta["definition"])
+        meta["validation"] = {k: (np.inf if v is None and k.startswith("min_") else v)
+                              for k, v in meta.get("validation", {}).items()}
+        result = cls(**meta, **arrays)
+        result._check_shapes(source)
+        return result
+
+    def _check_shapes(self, source) -> None:
+        n = self.t.shape[0] if self.t.ndim == 1 else -1
+        nq, P = (self.q.shape[1] if self.q.ndim == 2 else -1), len(self.point_names)
+        expected = {"t": (n,), "q": (n, nq), "v": (n, nq), "u": (n - 1, nq), "forces": (n - 1, P, 2),
+                    "hinge": (n - 1, 2), "points": (n, 2, P)}
+        for name, shape in expected.items():
+            if getattr(self, name).shape != shape or n < 2:
+                raise ValueError(f"corrupt Result: {source}: {name} has shape {getattr(self, name).shape}, "
+                                 f"expected {shape}")
+        if self.foot_margins.ndim != 2 or self.foot_margins.shape[0] != n - 1:
+            raise ValueError(f"corrupt Result: {source}: foot_margins has shape {self.foot_margins.shape}")
 
 
-def _json_default(obj):
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, tuple):
-        return list(obj)
-    raise TypeError(f"cannot store {type(obj).__name__} in result.json")
+def _num(value, default: float) -> float:
+    return default if value is None else float(value)

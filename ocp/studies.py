@@ -9,8 +9,9 @@ from __future__ import annotations
 import statistics
 from dataclasses import replace
 
+from ocp.humanoid import BENCHMARKS, foot_of, humanoid_task
+from ocp.problem import Problem
 from ocp.solver import solve
-from ocp.tasks import Weights
 
 COLUMNS = [("embedded", "D"), ("embedded", "PS+D"), ("augmented", "D"), ("augmented", "PS+D")]
 
@@ -45,9 +46,14 @@ THESIS_54_COST = {"u": (245, 946), "qd": (199, 694), "qdd": (246, 883), "hand": 
 
 def timed(task, repeats: int = 1, **options):
     """Solve ``repeats`` times; the last Result and the median wall time of each Ipopt phase."""
+    return repeat(lambda: solve(task, **options), repeats)
+
+
+def repeat(run, repeats: int = 1):
+    """Call ``run() -> Result`` ``repeats`` times; the last Result and each phase's median time."""
     times, result = [], None
     for _ in range(repeats):
-        result = solve(task, **options)
+        result = run()
         times.append([p.wall_time for p in result.phases])
     return result, [statistics.median(t[k] for t in times) for k in range(len(times[0]))]
 
@@ -100,28 +106,44 @@ def hand_penetration(result) -> float:
 
 
 def contact_sweep(task, model, parameter: str, values, repeats: int = 1) -> list[dict]:
-    """Tables 5.1 and 5.2: PS+D, augmented, with one contact parameter changed."""
+    """Tables 5.1 and 5.2: PS+D, augmented, with one contact parameter changed.
+
+    One Problem is built and solved for every value; a benchmark task's start and goal are
+    searched again with the swept contact parameters (the postures that can be held still
+    depend on them), any other task keeps its own.
+    """
+    problem = Problem(task, model=model)
     rows = []
     for value in values:
         contact = replace(task.contact, **{parameter: float(value)})
-        result, medians = timed(task, repeats, model=model, contact=contact)
+        ends = {}
+        if task.name in BENCHMARKS:
+            swept = humanoid_task(task.name, model=model, contact=contact, foot=foot_of(task))
+            ends = {"start": swept.start, "goal": swept.goal}
+        result, medians = repeat(lambda: problem.solve(contact=contact, **ends), repeats)
         rows.append({"value": float(value), "result": result, "iterations": [p.iterations for p in result.phases],
-                     "times": medians, "penetration": hand_penetration(result), "success": result.success})
+                     "times": medians, "penetration": hand_penetration(result), "success": result.success,
+                     "start": ends.get("start", task.start), "goal": ends.get("goal", task.goal)})
     return rows
 
 
+#: The thesis's names of its weights (Section 5.4), by cost term.
+WEIGHT_KEYS = {"L_u": "u", "L_qd": "qd", "L_qdd": "qdd", "L_yH": "hand"}
+
+
 def single_cost_terms(task, model, factor: float = 1e-3) -> dict:
-    """Section 5.4: each weight kept, the others multiplied by ``factor``; D, augmented, minimal."""
-    w = task.weights
-    variants = {
-        "u": Weights(u=w.u, qd=w.qd * factor, qdd=w.qdd * factor, hand=w.hand * factor),
-        "qd": Weights(u=tuple(x * factor for x in w.u), qd=w.qd, qdd=w.qdd * factor, hand=w.hand * factor),
-        "qdd": Weights(u=tuple(x * factor for x in w.u), qd=w.qd * factor, qdd=w.qdd, hand=w.hand * factor),
-        "hand": Weights(u=tuple(x * factor for x in w.u), qd=w.qd * factor, qdd=w.qdd * factor, hand=w.hand),
-    }
-    return {name: solve(task, model=model, pseudo_static=False, weights=weights) for name, weights in variants.items()}
+    """Section 5.4: each weight kept, the others multiplied by ``factor``; D, augmented, minimal.
+
+    Returns {kept weight ("u", "qd", "qdd", "hand", or the term's name): Result}; one Problem
+    serves every variant.
+    """
+    problem = Problem(task, model=model)
+    scaled = {name: tuple(factor * x for x in w) if isinstance(w, tuple) else factor * w
+              for name, w in task.weights.items()}
+    return {WEIGHT_KEYS.get(kept, kept): problem.solve(weights={**scaled, kept: task.weights[kept]}, pseudo_static=False)
+            for kept in task.weights}
 
 
 __all__ = ["COLUMNS", "THESIS_51", "THESIS_52", "THESIS_54", "THESIS_55", "THESIS_54_COST", "cell",
-           "contact_sweep", "formulations", "hand_penetration", "markdown_table", "single_cost_terms",
+           "contact_sweep", "formulations", "hand_penetration", "markdown_table", "repeat", "single_cost_terms",
            "thesis_cell", "timed"]

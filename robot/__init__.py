@@ -8,6 +8,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from robot.model import Model
 from robot.params import HumanoidParams
 from robot.urdf import HUMANOID_URDF
@@ -16,7 +18,7 @@ BACKENDS = ("closed_form", "pinocchio", "lagrange")
 
 
 def humanoid(backend: str = "closed_form", params: HumanoidParams | None = None) -> Model:
-    """The thesis's humanoid as a :class:`Model`.
+    """The thesis's humanoid as a :class:`Model` (built once per backend and parameters).
 
     Parameters
     ----------
@@ -27,6 +29,16 @@ def humanoid(backend: str = "closed_form", params: HumanoidParams | None = None)
     params
         Parameters; the thesis's (Table 3.1) by default.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if params is not None and not isinstance(params, HumanoidParams):
+        raise ValueError(f"params must be a HumanoidParams, got {type(params).__name__}")
+    return _humanoid(backend, params or HumanoidParams())
+
+
+@lru_cache(maxsize=None)
+def _humanoid(backend: str, params: HumanoidParams) -> Model:
+    # Models are immutable; sharing one lets the NLP cache recognise it (and saves the build).
     if backend == "closed_form":
         from robot import closed_form
 
@@ -39,7 +51,6 @@ def humanoid(backend: str = "closed_form", params: HumanoidParams | None = None)
         from robot import lagrange
 
         return lagrange.build(params)
-    raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
 
 
 def load_urdf(path, points=None, gravity=None, name=None) -> Model:

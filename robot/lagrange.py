@@ -11,8 +11,9 @@ from __future__ import annotations
 import casadi as ca
 
 from robot.closed_form import ClosedForm
-from robot.model import Model, humanoid_model
+from robot.model import Model
 from robot.params import HumanoidParams
+from robot.symbolic import humanoid_model
 
 
 def build(params: HumanoidParams | None = None) -> Model:

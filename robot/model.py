@@ -14,7 +14,6 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from robot.params import HumanoidParams
 
 #: Names of the casadi Functions of the interface, with their inputs and outputs.
 INTERFACE = {
@@ -60,9 +59,12 @@ class Model:
     point_jacobians
         One casadi Function ``(q) -> J`` (2 x nq) per point; see :meth:`point_jacobian`.
     params
-        The humanoid's parameters, or None for a robot loaded from an arbitrary URDF.
+        The backend's description of the robot (the humanoid's ``HumanoidParams``), or None for a
+        robot loaded from an arbitrary URDF. ``ocp/`` never reads it.
     urdf_path
-        The URDF the model describes (None for a humanoid with non-default parameters).
+        The URDF file the model was read from, or None.
+    urdf
+        The URDF text the model describes (what a saved Result carries to be redrawn), or None.
     """
 
     name: str
@@ -84,8 +86,9 @@ class Model:
     com: ca.Function
     com_acceleration: ca.Function
     point_jacobians: tuple[ca.Function, ...]
-    params: HumanoidParams | None = None
+    params: object | None = None
     urdf_path: Path | None = None
+    urdf: str | None = field(default=None, repr=False)
     extras: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -134,47 +137,6 @@ class Model:
         out = {name: getattr(self, name) for name in INTERFACE}
         out.update({f"point_jacobian_{k}": f for k, f in enumerate(self.point_jacobians)})
         return out
-
-
-def humanoid_model(backend: str, params: HumanoidParams, q, v, a, M, h, G, C, points, jacobians, com, com_acc,
-                   extras: dict | None = None) -> Model:
-    """A humanoid :class:`Model` from SX expressions in the symbols q, v, a (each (nq,)).
-
-    M, h, G, C are the dynamics; ``points`` is 2 x n_points, ``jacobians`` one 2 x nq matrix per
-    point, ``com`` and ``com_acc`` the CoM position and acceleration. The forward dynamics are a
-    symbolic linear solve of M a = tau - h: the thesis's "state space form".
-    """
-    from robot.urdf import HUMANOID_URDF
-
-    tau = ca.SX.sym("tau", params.n)
-
-    def fn(name, inputs, outputs, names_in, names_out):
-        return ca.Function(name, inputs, outputs, names_in, names_out)
-
-    return Model(
-        name="humanoid",
-        backend=backend,
-        nq=params.n,
-        point_names=params.point_names,
-        q_lower=np.array(params.q_lower),
-        q_upper=np.array(params.q_upper),
-        total_mass=params.total_mass,
-        gravity_vector=params.gravity,
-        mass_matrix=fn("mass_matrix", [q], [M], ["q"], ["M"]),
-        bias=fn("bias", [q, v], [h], ["q", "v"], ["h"]),
-        gravity=fn("gravity", [q], [G], ["q"], ["g"]),
-        coriolis_matrix=fn("coriolis_matrix", [q, v], [C], ["q", "v"], ["C"]),
-        inverse_dynamics=fn("inverse_dynamics", [q, v, a], [M @ a + h], ["q", "v", "a"], ["tau"]),
-        forward_dynamics=fn("forward_dynamics", [q, v, tau], [ca.solve(M, tau - h)], ["q", "v", "tau"], ["a"]),
-        points=fn("points", [q], [points], ["q"], ["p"]),
-        point_velocities=fn("point_velocities", [q, v], [ca.horzcat(*[J @ v for J in jacobians])], ["q", "v"], ["pdot"]),
-        com=fn("com", [q], [com], ["q"], ["c"]),
-        com_acceleration=fn("com_acceleration", [q, v, a], [com_acc], ["q", "v", "a"], ["c_ddot"]),
-        point_jacobians=tuple(fn(f"point_jacobian_{k}", [q], [J], ["q"], ["J"]) for k, J in enumerate(jacobians)),
-        params=params,
-        urdf_path=HUMANOID_URDF if params == HumanoidParams() else None,
-        extras=extras or {},
-    )
 
 
 def check_shape(name: str, value, shape: tuple[int, ...]) -> np.ndarray:

@@ -1,4 +1,7 @@
-"""Parameters of the planar five-link humanoid (thesis Table 3.1, Section 3.4, Table 4.1).
+"""Parameters of the planar five-link humanoid's body (thesis Table 3.1 and Table 4.1).
+
+The contact parameters of Section 3.4 live in :class:`robot.contact.ContactModel` and the foot
+parameters of Section 3.6 in :class:`robot.foot.Foot`, each with the thesis's values.
 
 Links are numbered from the feet up: 1 shank, 2 thigh, 3 trunk (with the head), 4 upper arm,
 5 forearm (with the hand). Joint i sits at point O_{i-1} at the proximal end of link i; O_0 is the
@@ -14,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robot.checks import positive
+
 
 def _deg(*values: float) -> tuple[float, ...]:
     return tuple(math.radians(v) for v in values)
@@ -21,7 +26,7 @@ def _deg(*values: float) -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class HumanoidParams:
-    """Everything numeric the humanoid needs, in SI units (lengths m, masses kg, angles rad).
+    """The humanoid's body in SI units (lengths m, masses kg, angles rad).
 
     Attributes
     ----------
@@ -36,16 +41,6 @@ class HumanoidParams:
         Link masses, kg.
     i
         Link moments of inertia about the CoM, normal to the plane, kg m^2.
-    a01, a02
-        Foot lengths in front of and behind the ankle, m (Section 3.6).
-    F0
-        Normal contact force at zero gap, N.
-    kappa
-        Contact stiffness for deep penetration, N/m.
-    mu
-        Friction coefficient, -.
-    xdot_ref
-        Sliding speed at which friction reaches tanh(1) = 76 % of mu F_n, m/s.
     g
         Gravitational acceleration, m/s^2, acting along -y.
     q_lower, q_upper
@@ -59,12 +54,6 @@ class HumanoidParams:
     c: tuple[float, ...] = (0.208, 0.173, 0.179, 0.119, 0.174)
     m: tuple[float, ...] = (6.32, 20.7, 36.8, 3.96, 3.26)
     i: tuple[float, ...] = (0.0855, 0.399, 1.92, 0.0227, 0.0434)
-    a01: float = 0.200
-    a02: float = 0.058
-    F0: float = 400.0
-    kappa: float = 5.0e4
-    mu: float = 1.0
-    xdot_ref: float = 0.05
     g: float = 9.81
     q_lower: tuple[float, ...] = _deg(-90.0, 190.0, 0.0, 0.0, 190.0)
     q_upper: tuple[float, ...] = _deg(270.0, 360.0, 170.0, 270.0, 360.0)
@@ -80,10 +69,7 @@ class HumanoidParams:
             values = np.asarray(getattr(self, name), dtype=float)
             if not np.all(np.isfinite(values)) or np.any(values <= 0):
                 raise ValueError(f"HumanoidParams.{name} must be finite and positive, got {values}")
-        for name in ("a01", "a02", "F0", "kappa", "mu", "xdot_ref", "g"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0:
-                raise ValueError(f"HumanoidParams.{name} must be finite and positive, got {value}")
+        positive("HumanoidParams.g", self.g)
         if not all(0 <= ci <= ai for ai, ci in zip(self.a, self.c)):
             raise ValueError("HumanoidParams.c: each CoM offset must lie on its link (0 <= c_i <= a_i)")
         if not all(lo < up for lo, up in zip(self.q_lower, self.q_upper)):

@@ -18,7 +18,17 @@ import pinocchio as pin
 
 from robot.model import Model
 from robot.params import HumanoidParams
-from robot.urdf import HUMANOID_URDF, PlanarChain, check_planar_chain, humanoid_urdf, read_urdf
+from robot.urdf import (
+    DEFAULT_GRAVITY,
+    HUMANOID_URDF,
+    PlanarChain,
+    check_inertials,
+    check_moving_bodies,
+    check_planar_chain,
+    humanoid_urdf,
+    plane_gravity,
+    read_urdf,
+)
 
 
 def _native():
@@ -54,10 +64,19 @@ def load_urdf(
     points
         Frame names whose planar kinematics the model exports, in order. Default: every joint.
     gravity
-        Gravity in world coordinates, m/s^2. Default: -9.81 along the second axis of the plane of
-        motion (-y for joints about z, -z for joints about x or y).
+        Gravity in world coordinates, m/s^2. Default: the world's -z, (0, 0, -9.81), right for
+        joints about x or y (a chain drawn in the y-z or x-z plane); joints about z need it given,
+        e.g. (0, -9.81, 0). It must lie in the plane of motion: a component along the joint axis
+        is an error, and so is a gravity perpendicular to the plane (pass (0, 0, 0) for none).
     name
         Model name; defaults to the URDF's robot name.
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        One line naming the file, joint or link: not a URDF, not a planar serial chain, a link
+        with negative or non-finite mass or inertia, a moving link without mass or without
+        inertia about its joint axis, gravity out of the plane, an unknown point.
     """
     path = Path(path)
     return _build(read_urdf(path), points, gravity, name, source=f"URDF {path}", urdf_path=path)
@@ -81,25 +100,24 @@ def numeric_model(xml: str, gravity) -> pin.Model:
     return model
 
 
-def default_gravity(chain: PlanarChain) -> np.ndarray:
-    g = np.zeros(3)
-    g[chain.plane[1]] = -9.81
-    return g
+def default_gravity(chain: PlanarChain, source: str = "URDF") -> np.ndarray:
+    """The world's -z, (0, 0, -9.81), checked to lie in the chain's plane of motion."""
+    return plane_gravity(DEFAULT_GRAVITY, chain, source, default=True)
 
 
 def _build(xml, points, gravity, name, source, urdf_path, params=None) -> Model:
+    check_inertials(xml, source)
     try:
         model = pin.buildModelFromXML(xml)
     except (RuntimeError, ValueError) as err:
         raise ValueError(f"Pinocchio cannot parse {source}: {err}") from None
     chain = check_planar_chain(model, source)
-    gravity = default_gravity(chain) if gravity is None else np.asarray(gravity, dtype=float)
-    if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
-        raise ValueError(f"gravity must be 3 finite numbers, got {gravity}")
+    check_moving_bodies(model, chain, xml, source)
     points = tuple(chain.joint_names if points is None else points)
     for frame in points:
         if not model.existFrame(frame):
             raise ValueError(f"{source} has no frame named '{frame}'")
+    gravity = default_gravity(chain, source) if gravity is None else plane_gravity(gravity, chain, source)
 
     with tempfile.TemporaryDirectory(prefix="getup-pinocchio-") as tmp:
         _native().generate(xml, list(points), gravity.tolist(), tmp)
@@ -137,5 +155,6 @@ def _build(xml, points, gravity, name, source, urdf_path, params=None) -> Model:
         ),
         params=params,
         urdf_path=urdf_path,
+        urdf=xml,
         extras={"plane": chain.plane, "joint_names": chain.joint_names},
     )

@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from robot.contact import normal_force
+from robot.contact import ContactModel
+from robot.foot import Foot
 from robot.model import Model, check_shape
 from robot.params import HumanoidParams
 
@@ -93,7 +94,7 @@ class FootLoad:
     ft, fn
         Tangential and normal force of the ground on the feet through the hinge, N.
     margins
-        The constraints as values that must be >= 0: fn, mu fn - |ft|, u1 + a01 fn, a02 fn - u1.
+        The foot constraints of :func:`robot.foot.margins`, each >= 0 when the feet hold.
     """
 
     u1: float
@@ -106,32 +107,42 @@ class FootLoad:
         return bool(self.fn > 0 and np.all(self.margins >= 0))
 
 
-def _static_load_function(model: Model, contacts: tuple[str, ...]) -> ca.Function:
+def _static_load_function(model: Model, contacts: tuple[str, ...], contact: ContactModel) -> ca.Function:
     """(q) -> [u1, ft, fn] for the posture held still with smooth contacts at ``contacts``."""
-    p = model.params
     q = ca.SX.sym("q", model.nq)
     points = model.points(q)
     f = ca.SX.zeros(2, model.n_points)
     for name in contacts:
         k = model.point_index(name)
-        f[1, k] = normal_force(points[1, k], p)  # at rest friction is tanh(0) = 0
+        f[1, k] = contact.normal_force(points[1, k])  # at rest friction is tanh(0) = 0
     u = model.gravity(q) - model.contact_torques(q, f)
     # Hinge reaction from the equilibrium of the whole body: m (a_C - g) - sum f, with a_C = 0.
     hinge = -model.total_mass * ca.DM(model.gravity_vector) - ca.sum2(f)
     return ca.Function("static_foot_load", [q], [ca.vertcat(u[0], hinge)], ["q"], ["u1_ft_fn"])
 
 
-def foot_load(model: Model, q, contacts: tuple[str, ...] = ()) -> FootLoad:
-    """Ankle torque and hinge force that hold ``q`` still, with smooth contacts at ``contacts``."""
-    if model.params is None:
-        raise ValueError("foot_load needs a humanoid model (its params give the foot and contact data)")
+def _check(contact, foot) -> tuple[ContactModel, Foot]:
+    contact = ContactModel() if contact is None else contact
+    foot = Foot() if foot is None else foot
+    if not isinstance(contact, ContactModel) or not isinstance(foot, Foot):
+        raise ValueError("contact must be a robot.contact.ContactModel and foot a robot.foot.Foot")
+    return contact, foot
+
+
+def foot_load(model: Model, q, contacts: tuple[str, ...] = (), contact: ContactModel | None = None,
+              foot: Foot | None = None) -> FootLoad:
+    """Ankle torque and hinge force that hold ``q`` still, with smooth contacts at ``contacts``.
+
+    ``contact`` and ``foot`` default to the thesis's parameters.
+    """
+    contact, foot = _check(contact, foot)
     q = check_shape("q", q, (model.nq,))
-    u1, ft, fn = np.array(_static_load_function(model, tuple(contacts))(q)).ravel()
-    return _foot_load(u1, ft, fn, model.params)
+    u1, ft, fn = np.array(_static_load_function(model, tuple(contacts), contact)(q)).ravel()
+    return _foot_load(u1, ft, fn, foot)
 
 
-def _foot_load(u1: float, ft: float, fn: float, p: HumanoidParams) -> FootLoad:
-    margins = np.array([fn, p.mu * fn - abs(ft), u1 + p.a01 * fn, p.a02 * fn - u1])
+def _foot_load(u1: float, ft: float, fn: float, foot: Foot) -> FootLoad:
+    margins = np.array(foot.margins(u1, ft, fn)).ravel()
     return FootLoad(float(u1), float(ft), float(fn), margins)
 
 
@@ -139,13 +150,17 @@ def nearest_feasible(
     model: Model,
     q,
     contacts: tuple[str, ...] = (),
+    contact: ContactModel | None = None,
+    foot: Foot | None = None,
     max_shift: float = math.radians(15.0),
     step: float = 1e-4,
 ) -> tuple[np.ndarray, float]:
     """Nearest posture to ``q`` that can be held still, found by turning the body about the ankle.
 
-    Scans shifts of q_1 outwards from zero in steps of ``step`` (rad), then bisects the first
-    feasible one against its infeasible neighbour to 1e-12 rad.
+    The contact forces are those of ``contact`` and the feet are ``foot`` (the thesis's by
+    default): a task searches its postures with its own parameters. Scans shifts of q_1 outwards
+    from zero in steps of ``step`` (rad), then bisects the first feasible one against its
+    infeasible neighbour to 1e-12 rad.
 
     Returns
     -------
@@ -157,11 +172,9 @@ def nearest_feasible(
     ValueError
         If no shift within ``max_shift`` gives a feasible posture.
     """
+    contact, foot = _check(contact, foot)
     q = check_shape("q", q, (model.nq,))
-    if model.params is None:
-        raise ValueError("nearest_feasible needs a humanoid model (its params give the foot and contact data)")
-    load = _static_load_function(model, tuple(contacts))
-    p = model.params
+    load = _static_load_function(model, tuple(contacts), contact)
 
     def shifted(delta: float) -> np.ndarray:
         out = q.copy()
@@ -171,7 +184,7 @@ def nearest_feasible(
     def feasible(delta: float) -> bool:
         u1, ft, fn = np.array(load(shifted(delta))).ravel()
         inside = model.q_lower[0] <= q[0] + delta <= model.q_upper[0]
-        return inside and _foot_load(u1, ft, fn, p).feasible
+        return inside and _foot_load(u1, ft, fn, foot).feasible
 
     if feasible(0.0):
         return q, 0.0
@@ -182,7 +195,7 @@ def nearest_feasible(
     batch = np.tile(q[:, None], (1, shifts.size))
     batch[0] += shifts
     u1, ft, fn = np.array(load.map(shifts.size)(batch))
-    ok = np.array([_foot_load(*v, p).feasible for v in zip(u1, ft, fn)])
+    ok = np.array([_foot_load(*v, foot).feasible for v in zip(u1, ft, fn)])
     ok &= (batch[0] >= model.q_lower[0]) & (batch[0] <= model.q_upper[0])
     if not ok.any():
         raise ValueError(

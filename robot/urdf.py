@@ -138,7 +138,15 @@ def read_urdf(path: str | Path) -> str:
         raise FileNotFoundError(f"URDF file not found: {path}")
     if not path.is_file():
         raise ValueError(f"URDF path is not a file: {path}")
-    text = path.read_text()
+    data = path.read_bytes()
+    try:
+        if b"\0" in data:
+            raise UnicodeError
+        text = data.decode("utf-8-sig")
+    except UnicodeError:
+        raise ValueError(f"not a URDF (not UTF-8 text): {path}") from None
+    if not text.strip():
+        raise ValueError(f"not a URDF (empty file): {path}")
     try:
         root = ET.fromstring(text)
     except ET.ParseError as err:
@@ -146,6 +154,179 @@ def read_urdf(path: str | Path) -> str:
     if root.tag != "robot":
         raise ValueError(f"malformed URDF {path}: root element is <{root.tag}>, expected <robot>")
     return text
+
+
+def _parents(root: ET.Element) -> dict[str, tuple[str, str, str]]:
+    """Child link name -> (joint name, joint type, parent link name) of a parsed URDF."""
+    parents = {}
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            parents[child.get("link")] = (joint.get("name"), joint.get("type"), parent.get("link"))
+    return parents
+
+
+def _where(link: str, parents: dict[str, tuple[str, str, str]]) -> str:
+    if link in parents:
+        return f"link '{link}' (child of joint '{parents[link][0]}')"
+    return f"link '{link}' (the root link)"
+
+
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def check_inertials(xml: str, source: str = "URDF") -> None:
+    """Check every ``<inertial>`` of a URDF text, fixed links included, before Pinocchio reads it.
+
+    Pinocchio (urdfdom) accepts a negative mass, and drops an inertial it cannot parse with a
+    message on stderr only; here the mass must be a finite number >= 0 and the inertia entries
+    finite numbers, with ixx, iyy, izz >= 0.
+
+    Raises
+    ------
+    ValueError
+        Naming the link and the joint it hangs from.
+    """
+    root = ET.fromstring(xml)
+    parents = _parents(root)
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = _where(link.get("name"), parents)
+        mass = inertial.find("mass")
+        if mass is not None:
+            value = _number(mass.get("value"))
+            if value is None:
+                raise ValueError(f"{source}: {where} has mass value={mass.get('value')!r}, not a finite number")
+            if value < 0:
+                raise ValueError(f"{source}: {where} has negative mass {value:g}")
+        inertia = inertial.find("inertia")
+        if inertia is not None:
+            for key in _INERTIA_KEYS:
+                if key not in inertia.attrib:
+                    continue
+                value = _number(inertia.get(key))
+                if value is None:
+                    raise ValueError(f"{source}: {where} has inertia {key}={inertia.get(key)!r}, not a finite number")
+                if key in ("ixx", "iyy", "izz") and value < 0:
+                    raise ValueError(f"{source}: {where} has negative inertia {key}={value:g}")
+
+
+def _number(text: str | None) -> float | None:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        return None
+    return value if np.isfinite(value) else None
+
+
+def check_moving_bodies(model, chain: PlanarChain, xml: str, source: str = "URDF") -> None:
+    """Check that every moving body of a Pinocchio model has mass and inertia about its joint.
+
+    Pinocchio merges links attached by fixed joints into the body of the joint they hang from,
+    so a massless link fixed to a massive one (a frame for a contact point) is fine; but a body
+    ``model.inertias[j]`` (j >= 1) with no mass, or with no rotational inertia about its joint's
+    axis, makes the mass matrix singular and the forward dynamics infinite.
+
+    Raises
+    ------
+    ValueError
+        Naming the joint's child link and the joint.
+    """
+    root = ET.fromstring(xml)
+    parents = _parents(root)
+    children: dict[str, list[str]] = {}
+    for child, (_, kind, parent) in parents.items():
+        if kind == "fixed":
+            children.setdefault(parent, []).append(child)
+    with_inertial = {link.get("name") for link in root.findall("link") if link.find("inertial") is not None}
+    child_of = {joint: child for child, (joint, _, _) in parents.items()}
+    axis_name = "xyz"[chain.axis]
+    for j in range(1, model.njoints):
+        joint = model.names[j]
+        link = child_of.get(joint, "?")
+        body = [link]
+        for name in body:
+            body.extend(children.get(name, []))
+        fixed = f" and the links fixed to it ({', '.join(body[1:])})" if len(body) > 1 else ""
+        what = f"link '{link}' (child of joint '{joint}')"
+        inertia = model.inertias[j]
+        mass = float(inertia.mass)
+        if not np.isfinite(mass) or mass <= 0:
+            if not with_inertial.intersection(body):
+                reason = f"{what}{fixed} {'have' if fixed else 'has'} no <inertial>"
+            else:
+                reason = f"{what}{fixed} {'have' if fixed else 'has'} mass {mass:g}"
+            raise ValueError(
+                f"{source}: {reason}; a moving link needs mass > 0, else the mass matrix is singular"
+            )
+        joint_model = model.joints[j]
+        kind = joint_model.shortname()
+        if kind == "JointModelRevoluteUnaligned":
+            local_axis = np.asarray(joint_model.extract().axis, dtype=float).ravel()
+        else:
+            local_axis = np.eye(3)["XYZ".index(kind[-1])]
+        rotational = np.asarray(inertia.matrix())[3:, 3:]
+        about_axis = float(local_axis @ rotational @ local_axis)
+        if not about_axis > 1e-12 * float(np.trace(rotational)):
+            raise ValueError(
+                f"{source}: {what}{fixed} {'have' if fixed else 'has'} no rotational inertia about "
+                f"the joint axis (world {axis_name}): its centre of mass is on the axis and its "
+                f"inertia about it is {about_axis:g}, so the mass matrix is singular; give it "
+                "inertia about the axis or move its centre of mass off it"
+            )
+
+
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+
+def _vector(g) -> str:
+    return "(" + ", ".join(f"{x:g}" for x in np.asarray(g, dtype=float) + 0.0) + ")"
+
+
+def plane_gravity(gravity, chain: PlanarChain, source: str = "URDF", default: bool = False) -> np.ndarray:
+    """Gravity (world coordinates) checked to lie in the chain's plane of motion.
+
+    Returns the 3-vector with its (round-off) component along the joint axis removed; the
+    model's 2-D gravity is its entries ``chain.plane``. Zero gravity, given explicitly, is allowed.
+
+    Raises
+    ------
+    ValueError
+        If gravity is not 3 finite numbers, is perpendicular to the plane of motion (its
+        projection there is zero: it would be lost silently), or has a component along the joint
+        axis (out of the plane).
+    """
+    g = np.asarray(gravity, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise ValueError(f"gravity must be 3 finite numbers, got {gravity}")
+    norm = float(np.linalg.norm(g))
+    if norm == 0.0 and not default:
+        return np.zeros(3)
+    axis = "xyz"[chain.axis]
+    plane = f"({', '.join('xyz'[k] for k in chain.plane)})"
+    in_plane = float(np.linalg.norm(g[list(chain.plane)]))
+    example = np.zeros(3)
+    example[chain.plane[1]] = -9.81
+    if in_plane <= 1e-9 * norm:
+        which = "the default gravity" if default else "gravity"
+        raise ValueError(
+            f"{source}: {which} {_vector(g)} is perpendicular to the plane of motion {plane} of "
+            f"its joints about {axis}; pass gravity= in that plane, e.g. gravity={_vector(example)}, "
+            "or gravity=(0, 0, 0) for none"
+        )
+    if abs(g[chain.axis]) > 1e-9 * norm:
+        projection = g.copy()
+        projection[chain.axis] = 0.0
+        raise ValueError(
+            f"{source}: gravity {_vector(g)} has a component {g[chain.axis]:g} along the joint axis "
+            f"{axis}, out of the plane of motion {plane}; pass gravity= in that plane, e.g. its "
+            f"projection gravity={_vector(projection)}"
+        )
+    g = g.copy()
+    g[chain.axis] = 0.0
+    return g
 
 
 def check_planar_chain(model, source: str = "URDF") -> PlanarChain:

@@ -1,14 +1,59 @@
-"""The ``getup`` command line."""
+"""The ``getup`` command line: exit codes, messages, and output folders that lose nothing."""
 
 from __future__ import annotations
 
+import os
+import resource
+import shutil
+import signal
 import subprocess
 import sys
 
+import pytest
 
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "ocp.cli", *args], capture_output=True, text=True, timeout=300)
+from ocp.storage import staged
 
+QUICK = ("standing_to_supine", "--N", "15")  # a few seconds once its derivatives are compiled
+
+
+def run(*args, **kwargs):
+    return subprocess.run([sys.executable, "-m", "ocp.cli", *args], capture_output=True, text=True, timeout=300,
+                          **kwargs)
+
+
+def snapshot(folder) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    """A folder written by a quick `getup solve` over an older output and a file of the user's."""
+    folder = tmp_path_factory.mktemp("cli") / "out"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("mine")
+    (folder / "heel.png").write_text("a stale figure")
+    out = run("solve", *QUICK, "--quiet", "--out", str(folder))
+    assert out.returncode == 0, out.stderr
+    return folder
+
+
+@pytest.fixture
+def good(saved, tmp_path):
+    """A copy of ``saved`` to spoil."""
+    return shutil.copytree(saved, tmp_path / "good")
+
+
+@pytest.fixture
+def older(tmp_path):
+    """A folder with an earlier output in it, for tests that never get as far as writing."""
+    folder = tmp_path / "good"
+    folder.mkdir()
+    for name in ("result.json", "result.npz", "animation.html", "notes.txt"):
+        (folder / name).write_text(f"old {name}")
+    return folder
+
+
+# -- bad input: exit 2, naming the argument ------------------------------------------------------
 
 def test_report_compares_backends_and_prints_graph_sizes():
     out = run("report", "--states", "5")
@@ -20,11 +65,179 @@ def test_report_compares_backends_and_prints_graph_sizes():
     assert "supine" in out.stdout and "prone" in out.stdout
 
 
-def test_bad_input_gives_a_message_not_a_traceback():
-    out = run("report", "--states", "0")
+@pytest.mark.parametrize("args, message", [
+    (("report", "--states", "0"), "argument --states: must be a positive integer, got 0"),
+    (("report", "--seed", "-1"), "argument --seed: must be a non-negative integer, got -1"),
+    (("solve", "standing_to_supine", "--out", ""), "argument --out: must name a folder, got ''"),
+    (("solve", "standing_to_supine", "--N", "x", "--out", "d"), "argument --N: must be an integer, got 'x'"),
+])
+def test_bad_arguments_are_named_without_a_traceback(args, message, tmp_path):
+    out = run(*args, cwd=tmp_path)
     assert out.returncode == 2
-    assert "getup report: error: --states must be at least 1" in out.stderr
+    assert f"getup {args[0]}: error: {message}" in out.stderr and "Traceback" not in out.stderr
+    assert os.listdir(tmp_path) == []  # `--out ''` wrote nothing into the current folder
+
+
+# -- output that cannot be written: exit 3 before any solving ------------------------------------
+
+def refused_before_solving(out, message):
+    assert out.returncode == 3, out.stderr
+    assert out.stderr == f"getup solve: could not write output: {message}\n"
+    assert out.stdout == ""  # with --verbose a solve would have printed its stage header and Ipopt's log
+
+
+def test_out_that_is_a_file_or_under_a_file_is_refused_before_solving(tmp_path):
+    file = tmp_path / "file"
+    file.write_text("x")
+    for target in (file, file / "sub"):
+        out = run("solve", "standing_to_supine", "--verbose", "--out", str(target))
+        refused_before_solving(out, f"{file} is a file, not a folder")
+    assert file.read_text() == "x" and os.listdir(tmp_path) == ["file"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_out_that_is_not_writable_is_refused_before_solving(tmp_path):
+    parent = tmp_path / "ro"
+    parent.mkdir()
+    parent.chmod(0o555)
+    try:
+        out = run("solve", "standing_to_supine", "--verbose", "--out", str(parent / "out"))
+        refused_before_solving(out, f"{parent}: permission denied")
+    finally:
+        parent.chmod(0o755)
+
+
+def test_a_folder_another_process_is_writing_is_refused_before_solving(older):
+    before = snapshot(older)
+    with staged(older, replaces=()):  # this test process is the other writer (and changes nothing)
+        out = run("solve", "standing_to_supine", "--verbose", "--out", str(older))
+    refused_before_solving(out, f"{older} is being written by another process (pid {os.getpid()})")
+    assert snapshot(older) == before
+
+
+# -- writing -------------------------------------------------------------------------------------
+
+@pytest.mark.solve
+def test_solve_replaces_its_outputs_and_keeps_the_users_files(saved):
+    from ocp.result import Result
+    from ocp.storage import OUTPUT_FILES
+
+    assert Result.load(saved).success
+    assert {p.name for p in saved.iterdir()} == OUTPUT_FILES | {"notes.txt"}
+    assert (saved / "notes.txt").read_text() == "mine"
+    assert (saved / "heel.png").read_bytes().startswith(b"\x89PNG")  # the stale figure was replaced
+    assert sorted(os.listdir(saved.parent)) == ["out"]  # no staging folder or lock left
+
+
+@pytest.mark.solve
+def test_a_figure_that_cannot_be_written_exits_3_and_keeps_the_old_folder(good):
+    before = snapshot(good)
+    # A file-size limit that lets the Result through and stops the first figure.
+    limit = max(len(before["result.npz"]), len(before["result.json"])) + 1024
+    assert limit < len(before["filmstrip.png"])
+
+    def limited():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    # --no-compile: generating C writes files, which the limit would stop before the solve.
+    out = run("solve", *QUICK, "--quiet", "--no-compile", "--out", str(good), preexec_fn=limited,
+              env=dict(os.environ, PYTHONDONTWRITEBYTECODE="1"))
+    assert out.returncode == 3, out.stderr
+    assert out.stderr.splitlines()[-1] == f"getup solve: could not write output: {good}/filmstrip.png: file-size limit"
     assert "Traceback" not in out.stderr
+    assert snapshot(good) == before
+    assert sorted(os.listdir(good.parent)) == ["good"]
+
+
+@pytest.mark.solve
+def test_plot_into_the_results_own_folder_keeps_the_result_and_the_users_files(good, tmp_path):
+    before = snapshot(good)
+    (good / "filmstrip.png").unlink()
+    out = run("plot", str(good))
+    assert out.returncode == 0, out.stderr
+    after = snapshot(good)
+    assert after.keys() == before.keys()
+    for name in ("result.npz", "result.json", "notes.txt"):
+        assert after[name] == before[name]
+    # Figures beside another Result would pass for its figures: refused before drawing anything.
+    other = shutil.copytree(good, tmp_path / "other")
+    out = run("plot", str(good), "--out", str(other))
+    assert out.returncode == 2 and f"{other} holds another saved Result" in out.stderr
+    assert snapshot(other) == after
+
+
+# -- a failed solve says so ----------------------------------------------------------------------
+
+@pytest.mark.solve
+def test_figures_and_page_of_a_failed_solve_say_failed(saved, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ocp.result import Result
+    from viz import figures
+    from viz.animation import export_html
+
+    def titles(result):
+        out = []
+        for make in figures.FIGURES.values():
+            fig = make(result)
+            out.append(fig.axes[0].get_title())
+            plt.close(fig)
+        return out
+
+    result = Result.load(saved)
+    assert result.success and not any("FAILED" in t for t in titles(result))
+    assert "FAILED" not in export_html(result, tmp_path / "ok.html").read_text()
+
+    result.phases[-1].success = False
+    mark = f"FAILED ({result.status})"
+    assert all(t.startswith(mark) for t in titles(result))
+    page = export_html(result, tmp_path / "failed.html").read_text()
+    assert f"<title>{mark} getup: {result.task}</title>" in page
+    assert f'<div id="failed">{mark}: ' in page.split("<script>")[0]  # the banner, above the scene
+
+
+# -- interrupted: exit 130, the folder as it was -------------------------------------------------
+
+def test_ctrl_c_during_the_solve_leaves_the_folder_as_it_was(older, monkeypatch, capsys):
+    import ocp.solver
+    from ocp.cli import main
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ocp.solver, "solve", interrupted)
+    before = snapshot(older)
+    try:
+        code = main(["solve", "standing_to_supine", "--quiet", "--out", str(older)])
+    except KeyboardInterrupt:
+        pytest.fail("the CLI let KeyboardInterrupt through")
+    assert code == 130
+    assert capsys.readouterr().err == f"getup solve: interrupted; {older} left as it was\n"
+    assert snapshot(older) == before
+    assert sorted(os.listdir(older.parent)) == ["good"]
+
+
+@pytest.mark.solve
+def test_sigint_during_ipopt_leaves_the_folder_as_it_was(good):
+    before = snapshot(good)
+    proc = subprocess.Popen([sys.executable, "-m", "ocp.cli", "solve", "standing_to_supine", "--verbose",
+                             "--out", str(good)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    try:
+        for line in proc.stdout:
+            if line.startswith("iter"):  # Ipopt's first table header: it is iterating
+                proc.send_signal(signal.SIGINT)
+                break
+        _, err = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert err.splitlines()[-1] == f"getup solve: interrupted; {good} left as it was"
+    assert snapshot(good) == before
 
 
 def test_tree_size_counts_shared_subexpressions_again():

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from robot.contact import contact_forces, normal_force, tangential_force
-from robot.params import HumanoidParams
+from robot.contact import ContactModel
 
-P = HumanoidParams()
+P = ContactModel()
 
 
 def slope(y: float) -> float:

@@ -9,13 +9,17 @@ import numpy as np
 import pytest
 
 import robot
-from ocp import transcription as tr
+from ocp.humanoid import TASK_NAMES, Weights, humanoid_task
+from ocp.problem import Problem
 from ocp.result import Result
 from ocp.solver import solve
-from ocp.tasks import TASK_NAMES, Task, Weights, humanoid_task
+from ocp.tasks import Task
 from robot.urdf import example_robot_urdf
 
 SMALL_N = 30
+pytestmark = pytest.mark.solve  # nearly every test here runs Ipopt
+# The prone tasks have several local optima that rounding alone can switch between; this one has one.
+REFERENCE = "supine_to_standing"
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +42,7 @@ def test_each_task_converges_at_small_n(models, tasks, name):
 
 @pytest.fixture(scope="module")
 def reference(models, tasks):
-    return solve(tasks["prone_to_standing"], model=models["pinocchio"], N=SMALL_N, pseudo_static=False)
+    return solve(tasks[REFERENCE], model=models["pinocchio"], N=SMALL_N, pseudo_static=False)
 
 
 def same_optimum(a: Result, b: Result):
@@ -49,19 +53,21 @@ def same_optimum(a: Result, b: Result):
     np.testing.assert_allclose(a.u, b.u, atol=1e-2)
 
 
-def test_embedded_and_augmented_reach_the_same_optimum(models, tasks, reference):
-    embedded = solve(tasks["prone_to_standing"], model=models["pinocchio"], N=SMALL_N, pseudo_static=False,
-                     contacts="embedded")
-    same_optimum(reference, embedded)
+def test_embedded_and_augmented_share_their_optimum(models, tasks, reference):
+    """Both formulations have the same solutions (from a cold start each may find another local
+    optimum: the thesis's tasks have several); started at the augmented optimum, the embedded
+    formulation stays there."""
+    embedded = Problem(tasks[REFERENCE].with_options(N=SMALL_N), model=models["pinocchio"], contacts="embedded")
+    same_optimum(reference, embedded.solve(initial_guess=reference, pseudo_static=False))
 
 
 def test_backends_reach_the_same_optimum(models, tasks, reference):
-    closed = solve(tasks["prone_to_standing"], model=models["closed_form"], N=SMALL_N, pseudo_static=False)
+    closed = solve(tasks[REFERENCE], model=models["closed_form"], N=SMALL_N, pseudo_static=False)
     same_optimum(reference, closed)
 
 
 def test_compiled_and_virtual_machine_derivatives_agree(models, tasks, reference):
-    vm = solve(tasks["prone_to_standing"], model=models["pinocchio"], N=SMALL_N, pseudo_static=False, compiled=False)
+    vm = solve(tasks[REFERENCE], model=models["pinocchio"], N=SMALL_N, pseudo_static=False, compiled=False)
     same_optimum(reference, vm)
     assert vm.iterations == reference.iterations
 
@@ -69,9 +75,8 @@ def test_compiled_and_virtual_machine_derivatives_agree(models, tasks, reference
 def test_cost_terms_add_up_and_weights_matter(reference, models, tasks):
     assert set(reference.costs) == {"L_u", "L_qd", "L_qdd", "L_yH"}
     assert all(v > 0 for v in reference.costs.values())
-    w = tasks["prone_to_standing"].weights
-    heavier = Weights(u=tuple(10 * x for x in w.u), qd=w.qd, qdd=w.qdd, hand=w.hand)
-    other = solve(tasks["prone_to_standing"], model=models["pinocchio"], N=SMALL_N, pseudo_static=False, weights=heavier)
+    heavier = {"L_u": tuple(10 * x for x in tasks[REFERENCE].weights["L_u"])}
+    other = solve(tasks[REFERENCE], model=models["pinocchio"], N=SMALL_N, pseudo_static=False, weights=heavier)
     assert other.success
     # Penalising torques more lowers them.
     assert other.costs["L_u"] / 10 < reference.costs["L_u"]
@@ -85,17 +90,20 @@ def test_guard_keeps_inactive_points_above_ground(models, tasks):
 
 
 def test_variable_counts_are_the_thesis(models, tasks):
-    for name, count in (("prone_to_standing", 2110), ("supine_to_standing", 1910)):
-        assert tr.layout(models["closed_form"], tasks[name], "augmented", "minimal").n_variables == count
-        assert tr.layout(models["closed_form"], tasks[name], "embedded", "minimal").n_variables == 1510
-    assert tr.layout(models["closed_form"], tasks["supine_to_standing"], "augmented", "all").n_variables == 2510
+    def count(name, contacts, inactive="minimal"):
+        return Problem(tasks[name], model=models["closed_form"], contacts=contacts, inactive=inactive).layout().n_variables
+
+    for name, n in (("prone_to_standing", 2110), ("supine_to_standing", 1910)):
+        assert count(name, "augmented") == n
+        assert count(name, "embedded") == 1510
+    assert count("supine_to_standing", "augmented", "all") == 2510
 
 
 def test_double_pendulum_swing_up_through_the_same_builder():
     model = robot.load_urdf(example_robot_urdf("double_pendulum_description", "double_pendulum_simple.urdf"),
                             points=["joint1", "link3"])
-    task = Task(name="swing_up", start=(np.pi, 0.0), goal=(0.0, 0.0), contacts=(), hand=None, foot=None,
-                weights=Weights(u=(1.0, 1.0), qd=0.01, qdd=0.01), N=40, T=2.0, ground=False,
+    task = Task(name="swing_up", start=(np.pi, 0.0), goal=(0.0, 0.0), contacts=(),
+                costs=Weights(u=(1.0, 1.0), qd=0.01, qdd=0.01).terms(), N=40, T=2.0, ground=False,
                 q_lower=(-2 * np.pi, -2 * np.pi), q_upper=(2 * np.pi, 2 * np.pi))
     result = solve(task, model=model, pseudo_static=False)
     assert result.success, result.summary()
@@ -134,10 +142,18 @@ def test_bad_input_is_named(models, tasks):
     task = tasks["prone_to_standing"]
     with pytest.raises(ValueError, match="unknown task 'cartwheel'"):
         solve("cartwheel")
-    with pytest.raises(ValueError, match="N must be a positive integer"):
+    with pytest.raises(ValueError, match="Task.N must be at least 1"):
         task.with_options(N=0)
-    with pytest.raises(ValueError, match="cost weights must be finite"):
+    with pytest.raises(ValueError, match="Task.N must be an integer, got True"):
+        task.with_options(N=True)
+    with pytest.raises(ValueError, match="Task.T must be a number, got '5'"):
+        task.with_options(T="5")
+    with pytest.raises(ValueError, match=r"W_u\[1\] must be finite"):
         Weights(u=(0.1, float("nan"), 0.1, 0.1, 0.1), qd=1.0, qdd=1.0)
+    with pytest.raises(ValueError, match="Task.contacts names a point twice"):
+        task.with_options(contacts=("hand", "hand"))
+    with pytest.raises(ValueError, match="Ipopt linear_solver 'ma57' is not available"):
+        solve(task, model=models["closed_form"], ipopt={"linear_solver": "ma57"})
     with pytest.raises(ValueError, match=r"start posture is out of bounds: q_3 = 190.000 deg"):
         solve(task.with_options(start=(3.0, 6.0, np.radians(190), 1.0, 5.0)), model=models["closed_form"])
     with pytest.raises(ValueError, match="infeasible bounds: q_1 lower bound"):
@@ -160,28 +176,3 @@ def test_cli_rejects_unknown_task(tmp_path):
     out = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", "cartwheel", "--out", str(tmp_path)],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "unknown task 'cartwheel'" in out.stderr and "Traceback" not in out.stderr
-
-
-@pytest.mark.parametrize("contacts, inactive", [("augmented", "minimal"), ("embedded", "guard")])
-def test_assembled_derivatives_match_casadi_automatic_ones(models, tasks, rng, contacts, inactive):
-    """Gradient, constraint Jacobian and Lagrangian Hessian gathered from the per-interval pieces
-    equal casadi's own derivatives of the whole NLP."""
-    import casadi as ca
-
-    nlp = tr.build(models["closed_form"], tasks["supine_to_standing"].with_options(N=4), contacts, inactive,
-                   compiled=False)
-    block = nlp.block
-    x, f, g = block.problem["x"], block.problem["f"], block.problem["g"]
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
-    reference = ca.Function("ref", [x, lam_f, lam_g], [
-        ca.gradient(f, x), ca.jacobian(g, x), ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])])
-    x0 = nlp.initial_guess()
-    x0 = x0 + 0.05 * rng.standard_normal(x0.size)
-    lf, lg = 0.7, rng.standard_normal(g.numel())
-    grad_ref, jac_ref, hess_ref = (np.array(ca.densify(m)) for m in reference(x0, lf, lg))
-    _, grad = block.options["grad_f"](x0, [])
-    _, jac = block.options["jac_g"](x0, [])
-    hess = block.options["hess_lag"](x0, [], lf, lg)
-    np.testing.assert_allclose(np.array(grad).ravel(), grad_ref.ravel(), rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(np.array(ca.densify(jac)), jac_ref, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(np.array(ca.densify(hess)), hess_ref, rtol=1e-8, atol=1e-8)

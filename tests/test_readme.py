@@ -12,15 +12,17 @@ from robot.report import graph_sizes
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def test_readme_python_example_runs():
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
-    assert blocks, "README has no python example"
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        exec(compile(blocks[0], "README.md", "exec"), {})
-    value = float(re.search(r"largest difference: (\S+)", out.getvalue()).group(1))
+def test_readme_python_examples_run_and_print_what_it_says():
+    text = README.read_text()
+    blocks = list(re.finditer(r"```python\n(.*?)```\n\nprints `([^`]*)`", text, re.S))
+    assert len(blocks) >= 2, "README's python examples must each be followed by what they print"
+    for block in blocks:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            exec(compile(block.group(1), "README.md", "exec"), {})
+        assert out.getvalue().strip() == block.group(2), f"README example prints {out.getvalue().strip()!r}"
+    value = float(re.search(r"prints `largest difference: (\S+)`", text).group(1))
     assert value < 1e-9
-    assert f"prints `largest difference: {value:.1e}`" in README.read_text()
 
 
 def test_readme_graph_sizes_are_current(models):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import math
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -34,23 +35,28 @@ class _Recorder:
         pass
 
 
-def _urdf_path(result) -> Path:
+def _urdf_text(result) -> str:
+    """The robot's URDF as the Result carries it (older Results named the humanoid's file)."""
     from robot.urdf import HUMANOID_URDF
 
+    text = (result.model or {}).get("urdf")
+    if text:
+        return text
     path = result.options.get("urdf")
-    return Path(path) if path else HUMANOID_URDF
+    if path and Path(path).is_file():
+        return Path(path).read_text()
+    if result.point_names == ("ankle", "knee", "hip", "shoulder", "elbow", "hand"):
+        return HUMANOID_URDF.read_text()
+    raise ValueError(f"the Result of {result.task} carries no URDF to draw its robot with")
 
 
 def _resample(result, fps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Joint angles at ``fps`` frames per second, and the contact forces and points there."""
+    """Joint angles at ``fps`` frames per second, and the contact forces and points there, by
+    the transcription's own interpolation."""
     times = np.arange(0.0, result.t[-1] + 1e-9, 1.0 / fps)
-    q = np.column_stack([np.interp(times, result.t, result.q[:, j]) for j in range(result.q.shape[1])])
-    tm = (result.t[1:] + result.t[:-1]) / 2
-    forces = np.stack([[np.interp(times, tm, result.forces[:, k, c]) for c in range(2)]
-                       for k in range(result.forces.shape[1])], axis=0)  # (P, 2, frames)
-    points = np.stack([[np.interp(times, result.t, result.points[:, c, k]) for c in range(2)]
-                       for k in range(result.points.shape[2])], axis=0)  # (P, 2, frames)
-    return q, forces, points
+    frames = result.sample(np.clip(times, 0.0, result.t[-1]), names=("q", "forces", "points"))
+    # (frames, P, 2) and (frames, 2, P) -> (P, 2, frames)
+    return frames["q"], frames["forces"].transpose(1, 2, 0), frames["points"].transpose(2, 1, 0)
 
 
 def _arrow(point: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, float]:
@@ -74,11 +80,13 @@ def _draw(vis, result, fps: int) -> None:
     from meshcat.animation import Animation
     from pinocchio.visualize import MeshcatVisualizer
 
-    urdf = _urdf_path(result)
     kinds = [pin.GeometryType.COLLISION, pin.GeometryType.VISUAL]
-    model, _, visual_model = pin.buildModelsFromUrdf(str(urdf), geometry_types=kinds)
+    with tempfile.TemporaryDirectory(prefix="getup-urdf-") as tmp:
+        urdf = Path(tmp, "robot.urdf")
+        urdf.write_text(_urdf_text(result))
+        model, _, visual_model = pin.buildModelsFromUrdf(str(urdf), geometry_types=kinds)
     if model.nq != result.q.shape[1]:
-        raise ValueError(f"{urdf} has {model.nq} joints but the Result has {result.q.shape[1]}")
+        raise ValueError(f"the Result's URDF has {model.nq} joints but its motion {result.q.shape[1]}")
     # The robot moves in the x-y plane with y up; meshcat's world has z up.
     vis[ROOT].set_transform(tf.rotation_matrix(math.pi / 2, [1, 0, 0]))
     viz = MeshcatVisualizer(model, visual_model, visual_model)
@@ -116,10 +124,12 @@ def _draw(vis, result, fps: int) -> None:
 _PAGE = """<!DOCTYPE html>
 <html>
 <head><meta charset="utf-8"><title>{title}</title>
-<style>body {{ margin: 0; }} #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}</style>
+<style>body {{ margin: 0; }} #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#failed {{ position: absolute; top: 0; left: 0; right: 0; z-index: 10; padding: 8px; text-align: center;
+  background: #b00020; color: #fff; font: bold 16px sans-serif; }}</style>
 </head>
 <body>
-<div id="meshcat-pane"></div>
+{banner}<div id="meshcat-pane"></div>
 <script>{viewer}</script>
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
@@ -135,18 +145,30 @@ commands.forEach(function (c) {{
 
 
 def export_html(result, path: str | Path, fps: int = FPS) -> Path:
-    """Write the animation as one HTML file that plays offline (meshcat's viewer inlined)."""
+    """Write the animation as one HTML file that plays offline (meshcat's viewer inlined); the
+    page of a failed solve says so in its title and in a banner."""
+    import html
+
     import meshcat
+
+    from ocp.storage import write_atomic
+    from viz import failure_mark
 
     recorder = _Recorder()
     vis = meshcat.Visualizer(window=recorder)
     _draw(vis, result, fps)
     viewer_js = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
     commands = ",\n".join(f'"{base64.b64encode(c).decode()}"' for c in recorder.commands)
+    title, banner = f"getup: {result.task}", ""
+    mark = failure_mark(result)
+    if mark:  # a failed solve must not pass for a result: say so in the tab and over the scene
+        title = f"{mark} {title}"
+        banner = (f'<div id="failed">{html.escape(mark)}: the motion of {html.escape(result.task)} '
+                  'is not a solution</div>\n')
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(_PAGE.format(title=f"getup: {result.task}", viewer=viewer_js, commands=commands))
-    return path
+    page = _PAGE.format(title=html.escape(title), banner=banner, viewer=viewer_js, commands=commands)
+    return write_atomic(path, page)  # whole or not at all: never a truncated page
 
 
 def show(result, fps: int = FPS, open_browser: bool = False):

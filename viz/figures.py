@@ -6,10 +6,14 @@ at solver internals. Angles are shown in degrees, as in the thesis.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+
+from ocp.storage import write_atomic
+from viz import failure_mark
 
 JOINTS = ("ankle", "knee", "hip", "shoulder", "elbow")
 FRAME_PERIOD = 0.71  # s between stick figures, as in Figures 4.3, 4.8, 4.13 and 4.18
@@ -20,6 +24,16 @@ def _frames(result, period: float) -> np.ndarray:
     times = np.arange(0.0, result.t[-1] + 1e-9, period)
     idx = np.abs(result.t[None, :] - times[:, None]).argmin(axis=1)
     return np.unique(np.append(idx, len(result.t) - 1))
+
+
+def _title(ax, result, text: str) -> None:
+    """The axes title; a failed solve says so first, in red, on a line of its own (so that a
+    narrow figure does not cut it off)."""
+    mark = failure_mark(result)
+    if mark:
+        ax.set_title(f"{mark}\n{text}", color="tab:red")
+    else:
+        ax.set_title(text)
 
 
 def _stick(ax, points: np.ndarray, offset: float, color: str, alpha: float = 1.0, contacts=()) -> None:
@@ -54,7 +68,7 @@ def filmstrip(result, period: float = FRAME_PERIOD, compare=None, labels=("resul
     title = f"{result.task}: {period:g} s per frame"
     if compare is not None:
         title += f" (blue: {labels[0]}, red: {labels[1]})"
-    ax.set_title(title)
+    _title(ax, result, title)
     fig.tight_layout()
     return fig
 
@@ -62,7 +76,7 @@ def filmstrip(result, period: float = FRAME_PERIOD, compare=None, labels=("resul
 def states_and_inputs(result):
     """Joint angles, velocities and torques against time (Figure 4.4)."""
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    tm = (result.t[1:] + result.t[:-1]) / 2
+    tm = result.times("u")
     names = JOINTS[: result.q.shape[1]] if result.q.shape[1] <= len(JOINTS) else [f"q{j + 1}" for j in range(result.q.shape[1])]
     for j, name in enumerate(names):
         axes[0].plot(result.t, np.degrees(result.q[:, j]), label=name)
@@ -73,7 +87,7 @@ def states_and_inputs(result):
     axes[2].set_ylabel("torque (N m)")
     axes[2].set_xlabel("time (s)")
     axes[0].legend(ncol=5, fontsize=8, loc="upper center")
-    axes[0].set_title(f"{result.task}: states and inputs")
+    _title(axes[0], result, f"{result.task}: states and inputs")
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -82,9 +96,13 @@ def states_and_inputs(result):
 
 def heel_constraints(result):
     """Normal force, |F_t / F_n| against mu, centre of pressure within [-a01, a02] (Figure 4.5)."""
-    foot = result.options.get("foot") or {"a01": 0.200, "a02": 0.058, "mu": 1.0}
-    a01, a02, mu = foot["a01"], foot["a02"], foot["mu"]
-    tm = (result.t[1:] + result.t[:-1]) / 2
+    from ocp.humanoid import foot_of
+    from robot.foot import Foot
+
+    foot = foot_of(result.definition) if result.definition is not None else None
+    foot = foot or Foot(**(result.options.get("foot") or {}))  # a Result of schema 1 kept it there
+    a01, a02, mu = foot.a01, foot.a02, foot.mu
+    tm = result.times("u")
     ft, fn = result.hinge[:, 0], result.hinge[:, 1]
     cop = result.u[:, 0] / np.where(np.abs(fn) > 1e-9, fn, np.nan)
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
@@ -99,7 +117,7 @@ def heel_constraints(result):
     axes[2].axhline(a02, color="r", ls="--", lw=1)
     axes[2].set_ylabel("centre of pressure (m)")
     axes[2].set_xlabel("time (s)")
-    axes[0].set_title(f"{result.task}: heel constraint parameters")
+    _title(axes[0], result, f"{result.task}: heel constraint parameters")
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -109,13 +127,13 @@ def heel_constraints(result):
 def contact_forces(result, point: str = "hand"):
     """Normal and tangential ground force on one point (Figure 4.6)."""
     k = result.point_names.index(point)
-    tm = (result.t[1:] + result.t[:-1]) / 2
+    tm = result.times("u")
     fig, ax = plt.subplots(figsize=(8, 3.5))
     ax.plot(tm, result.forces[:, k, 1], label="normal")
     ax.plot(tm, result.forces[:, k, 0], label="tangential")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("force (N)")
-    ax.set_title(f"{result.task}: ground forces on the {point}")
+    _title(ax, result, f"{result.task}: ground forces on the {point}")
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -128,7 +146,7 @@ def cost_shares(result):
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.bar(names, 100 * values / values.sum(), color=["tab:blue", "tab:orange", "tab:green", "tab:red"][: len(names)])
     ax.set_ylabel("share of total cost (%)")
-    ax.set_title(f"{result.task}: cost terms (total {values.sum():.4g})")
+    _title(ax, result, f"{result.task}: cost terms (total {values.sum():.4g})")
     fig.tight_layout()
     return fig
 
@@ -149,8 +167,9 @@ def write_all(result, directory: str | Path, dpi: int = 110) -> list[Path]:
     paths = []
     for name, make in FIGURES.items():
         fig = make(result)
-        path = directory / f"{name}.png"
-        fig.savefig(path, dpi=dpi)
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", dpi=dpi)
         plt.close(fig)
-        paths.append(path)
+        # Whole or not at all: a full disk leaves the old PNG, not a truncated one.
+        paths.append(write_atomic(directory / f"{name}.png", buffer.getvalue()))
     return paths

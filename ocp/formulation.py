@@ -1,0 +1,185 @@
+"""Everything a transcription evaluates that is not the scheme itself.
+
+At a point of the motion (:class:`ocp.terms.Point`) a :class:`Formulation` gives the contact
+forces (by the contact formulation, from the contact model), the residual of the equations of
+motion, the task's costs and constraints, and the parameters they read, by name. A scheme
+(``ocp/transcriptions/``) decides where these are evaluated and how the states are tied
+together; nothing here knows which scheme runs it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ocp.contacts import formulation as contact_formulation
+from ocp.parameters import ParameterSpec
+from ocp.tasks import Task, check_bounds
+from ocp.terms import Point
+from robot.contact import ContactModel
+from robot.model import Model
+
+INACTIVE_POLICIES = ("minimal", "all", "guard")
+
+
+@dataclass(frozen=True)
+class ContactPoints:
+    """Which points carry forces and which are kept above ground (Section 5.3).
+
+    ``others`` are the points without an active contact that can move (a point fixed to the
+    base, like the humanoid's ankle hinge, never touches the ground).
+    """
+
+    active: tuple[int, ...]
+    others: tuple[int, ...]
+    force_points: tuple[int, ...]
+    guard_points: tuple[int, ...]
+
+    @property
+    def n_forces(self) -> int:
+        return len(self.force_points)
+
+
+def _moving_points(model: Model) -> tuple[int, ...]:
+    # A point whose Jacobian vanishes at random postures is fixed to the base.
+    rng = np.random.default_rng(0)
+    qs = [rng.uniform(-np.pi, np.pi, model.nq) for _ in range(3)]
+    return tuple(k for k in range(model.n_points)
+                 if any(np.any(np.abs(np.array(model.point_jacobian(q, k))) > 1e-12) for q in qs))
+
+
+def contact_points(model: Model, task: Task, inactive: str) -> ContactPoints:
+    if inactive not in INACTIVE_POLICIES:
+        raise ValueError(f"unknown inactive-contact policy {inactive!r}; choose one of {', '.join(INACTIVE_POLICIES)}")
+    active = tuple(model.point_index(name) for name in task.contacts)
+    others = tuple(k for k in _moving_points(model) if k not in active)
+    force_points = tuple(sorted(active + others)) if inactive == "all" else active
+    guard_points = others if inactive == "guard" else ()
+    return ContactPoints(active, others, force_points, guard_points)
+
+
+def joint_bounds(model: Model, task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """The task's joint bounds if it sets them, else the model's (rad)."""
+    lower = model.q_lower if task.q_lower is None else np.asarray(task.q_lower, dtype=float)
+    upper = model.q_upper if task.q_upper is None else np.asarray(task.q_upper, dtype=float)
+    for label, b in (("q_lower", lower), ("q_upper", upper)):
+        if b.shape != (model.nq,):
+            raise ValueError(f"{label} has {b.size} entries, {model.name} has {model.nq} joints")
+    check_bounds("q", lower, upper)
+    return lower, upper
+
+
+def check_task(model: Model, task: Task) -> None:
+    """Errors that name what is wrong with a task for this model."""
+    lower, upper = joint_bounds(model, task)
+    for label, q in (("start", task.start), ("goal", task.goal)):
+        q = np.asarray(q, dtype=float)
+        if q.shape != (model.nq,):
+            raise ValueError(f"{label} posture has {q.size} angles, {model.name} has {model.nq} joints")
+        for j in np.flatnonzero((q < lower - 1e-12) | (q > upper + 1e-12)):
+            raise ValueError(
+                f"{label} posture is out of bounds: q_{j + 1} = {np.degrees(q[j]):.3f} deg is outside "
+                f"[{np.degrees(lower[j]):.1f}, {np.degrees(upper[j]):.1f}] deg"
+            )
+    for name in task.contacts:
+        model.point_index(name)
+    for term in task.terms:
+        term.check(model)
+
+
+class Formulation:
+    """The model, the task's terms and the contact formulation, with their named parameters.
+
+    Parameters
+    ----------
+    scheme_parameters
+        Parameters the scheme itself reads, {name: size} (the midpoint rule's ``dt``).
+    """
+
+    def __init__(self, model: Model, task: Task, contacts: str, inactive: str, pseudo_static: bool,
+                 scheme_parameters: dict[str, int]):
+        check_task(model, task)
+        self.model, self.task, self.pseudo_static = model, task, pseudo_static
+        self.contact = contact_formulation(contacts)
+        self.points = contact_points(model, task, inactive)
+        self.spec = ParameterSpec()
+        for name, size in scheme_parameters.items():
+            self.spec.add(name, size)
+        for name in ContactModel.names():
+            self.spec.add(f"contact.{name}")
+        for term in task.terms:
+            for local, size in term.parameters(model.nq).items():
+                self.spec.add(f"{term.name}.{local}", size)
+        self.p = ca.SX.sym("p", self.spec.size)
+        self.params = self.spec.symbols(self.p)
+
+    def parameter_values(self, task: Task, scheme_values: dict) -> dict:
+        """Values of every declared parameter for ``task`` (same structure as the built one)."""
+        values = dict(scheme_values)
+        values.update({f"contact.{k}": v for k, v in task.contact.values().items()})
+        for term in task.terms:
+            values.update({f"{term.name}.{k}": v for k, v in term.values().items()})
+        return values
+
+    def term_parameters(self, term) -> dict:
+        prefix = f"{term.name}."
+        return {k[len(prefix):]: v for k, v in self.params.items() if k.startswith(prefix)}
+
+    @property
+    def contact_model(self):
+        return ContactModel.symbolic({k: self.params[f"contact.{k}"] for k in ContactModel.names()})
+
+    def variables(self) -> dict[str, ca.SX]:
+        """Symbols of the contact formulation's variables on one interval."""
+        return {name: ca.SX.sym(name, *shape) for name, shape in self.contact.variables(self.points.n_forces).items()}
+
+    # -- what the scheme evaluates ------------------------------------------------------------
+
+    def state(self, q, v, s) -> tuple[dict, list]:
+        """Costs (integrands by term name) and constraints [(name, g, lower, upper, at_ends)] of
+        the state alone; ``at_ends`` False for constraints the fixed end postures need not meet."""
+        at = Point(self.model, q, v, s)
+        costs = {t.name: t.integrand(at, self.term_parameters(t)) for t in self.task.costs if not t.needs_inputs}
+        constraints = []
+        for t in self.task.constraints:
+            if not t.needs_inputs:
+                g = t.expression(at, self.term_parameters(t))
+                constraints.append((t.name, g, *t.bounds(g.numel()), True))
+        if self.points.guard_points:  # M3: non-active points stay above the ground
+            heights = self.model.points(q)[1, :]
+            g = ca.vertcat(*[heights[k] for k in self.points.guard_points])
+            constraints.append(("guard", g, np.zeros(g.numel()), np.full(g.numel(), np.inf), False))
+        return costs, constraints
+
+    def interval(self, q, v, a, u, variables: dict, s) -> dict:
+        """At a point with inputs: the dynamics residual, contact constraints, costs and
+        constraints of the task's input terms, and what the Result reports (forces, reaction).
+
+        Returns a dict with ``dynamics`` (nq), ``constraints`` [(name, g, lower, upper)],
+        ``costs`` {name: integrand}, ``modelled`` and ``forces`` (2 x n_forces), ``reaction`` (2).
+        """
+        model, pts = self.model, self.points
+        c = self.contact_model
+        positions, velocities = model.points(q), model.point_velocities(q, v)
+        modelled = ca.horzcat(*[c.forces(positions[1, k], velocities[0, k]) for k in pts.force_points]) \
+            if pts.n_forces else ca.SX(2, 0)
+        forces = self.contact.forces(modelled, variables)
+        f_all = ca.SX.zeros(2, model.n_points)
+        for j, k in enumerate(pts.force_points):
+            f_all[:, k] = forces[:, j]
+        tau_contact = model.contact_torques(q, f_all)
+        if self.pseudo_static:  # Table 5.3: G = Q, no inertial terms
+            dynamics = model.gravity(q) - u - tau_contact
+        else:
+            dynamics = model.inverse_dynamics(q, v, a) - u - tau_contact
+        at = Point(model, q, v, s, a=a, u=u, forces=f_all, inertial=not self.pseudo_static)
+        constraints = list(self.contact.constraints(modelled, variables))
+        for t in self.task.constraints:
+            if t.needs_inputs:
+                g = t.expression(at, self.term_parameters(t))
+                constraints.append((t.name, g, *t.bounds(g.numel())))
+        costs = {t.name: t.integrand(at, self.term_parameters(t)) for t in self.task.costs if t.needs_inputs}
+        return {"dynamics": dynamics, "constraints": constraints, "costs": costs, "modelled": modelled,
+                "forces": forces, "reaction": at.base_reaction}

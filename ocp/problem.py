@@ -1,0 +1,385 @@
+"""A parametric problem: built once, solved many times with new numbers.
+
+``Problem(task, ...)`` fixes the structure (the model, the task's terms and contacts, N, the
+transcription, the contact formulation, the policy for non-active points); ``solve(...)``
+takes new weights, contact and foot parameters, horizon and end postures as the NLP's named
+parameters and bounds, and rebuilds nothing. The built NLPs and their Ipopt solvers are cached
+in the process by structure, so a second Problem of the same structure is free too.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from dataclasses import dataclass, field, fields, replace
+
+import casadi as ca
+import numpy as np
+
+import robot
+from ocp.assembly import BlockNLP, Layout, Stage
+from ocp.codegen import compile_functions
+from ocp.formulation import Formulation, check_task, joint_bounds
+from ocp.result import Phase, Result, versions
+from ocp.tasks import Task
+from ocp.transcriptions import transcription as make_transcription
+from robot.contact import ContactModel
+
+#: Ipopt settings used unless overridden: exact Hessian, MUMPS (the casadi wheel has no HSL).
+IPOPT_DEFAULTS = {
+    "linear_solver": "mumps",
+    "max_iter": 3000,
+    "tol": 1e-8,
+    "mu_strategy": "monotone",  # measured: fewer and cheaper iterations than "adaptive" here
+}
+LINEAR_SOLVERS = ("mumps", "spral")  # what the casadi wheel's Ipopt has
+
+#: Extra Ipopt settings for the dynamic stage when it starts from the pseudo-static primal and
+#: dual solution (the thesis's future-work item of Chapter 6): keep the start, small barrier.
+WARM_START = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-4,
+    "warm_start_bound_push": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+}
+
+DEFECT_TOL = 1e-6  # largest equality residual a valid solution may keep
+MARGIN_TOL = 1e-6  # largest violation of an inequality a valid solution may keep
+PENETRATION_TOL = 1e-3  # m: deepest a point without an active contact may go into the ground
+
+
+@dataclass
+class NLP:
+    """One built NLP: its formulation, layout, pieces, assembled derivatives and solvers."""
+
+    form: Formulation
+    scheme: object
+    layout: Layout
+    stages: list[Stage]
+    block: BlockNLP
+    readouts: dict[str, ca.Function]
+    modelled: ca.Function  # the contact model's forces on every interval, for initial guesses
+    build_time: float
+    solvers: dict = field(default_factory=dict)
+
+    def readout(self, x: np.ndarray, p: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+        """Every stage's named outputs at ``x``: {stage: {output: (count, ...) array}}."""
+        out = {}
+        for stage in self.stages:
+            values = self.readouts[stage.name](x[stage.index], p, stage.data)
+            values = values if isinstance(values, (list, tuple)) else [values]
+            out[stage.name] = {k: np.array(v).T for k, v in zip(self.readouts[stage.name].name_out(), values)}
+        return out
+
+    def solver(self, options: dict, name: str) -> ca.Function:
+        key = repr(sorted(options["ipopt"].items()))
+        if key not in self.solvers:
+            self.solvers[key] = ca.nlpsol(name, "ipopt", self.block.problem, {**options, **self.block.options})
+        return self.solvers[key]
+
+
+_CACHE: dict[tuple, NLP] = {}
+_MODELS: dict[int, robot.Model] = {}  # keeps the models of cached NLPs alive, so ids stay unique
+
+
+def structure(task: Task) -> tuple:
+    """What a Task fixes in the NLP's shape: a new value of anything else is a parameter."""
+    return (task.N, len(task.start), task.contacts, task.ground, tuple(t.structure() for t in task.terms))
+
+
+def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, parallel, log) -> NLP:
+    t0 = time.perf_counter()
+    form = Formulation(model, task, contacts, inactive, pseudo_static, scheme.parameters)
+    variables = form.contact.variables(form.points.n_forces)
+    layout = scheme.layout(model.nq, task.N, variables)
+    stages = scheme.stages(form, layout)
+    functions = {stage.name: stage.functions() for stage in stages}
+    if compiled:
+        functions = compile_functions(functions, log=log)
+    block = BlockNLP(layout.n_variables, form.spec.size, stages, functions, parallel=parallel)
+    readouts = {stage.name: stage.readout() for stage in stages}
+    modelled = next(stage.readout(["modelled"]) for stage in stages if "modelled" in stage.outputs)
+    return NLP(form, scheme, layout, stages, block, readouts, modelled, time.perf_counter() - t0)
+
+
+def check_ipopt(options: dict) -> dict:
+    for key, value in options.items():
+        if not isinstance(key, str) or not isinstance(value, (str, int, float)) or isinstance(value, bool):
+            raise ValueError(f"Ipopt option {key!r} must be a string, integer or float, got {value!r}")
+    solver = options.get("linear_solver", "mumps")
+    if solver not in LINEAR_SOLVERS:
+        raise ValueError(f"Ipopt linear_solver {solver!r} is not available: the casadi wheel's Ipopt has "
+                         f"{' and '.join(LINEAR_SOLVERS)} (the HSL solvers are not shipped)")
+    return dict(options)
+
+
+class Problem:
+    """A task's NLP, built once per structure and solved with new parameter values.
+
+    Parameters
+    ----------
+    task
+        A benchmark name or a :class:`~ocp.tasks.Task`: its structure (terms, contacts, N) and
+        default values.
+    backend
+        Dynamics backend of the humanoid, ignored when ``model`` is given.
+    transcription
+        The scheme (``ocp.transcriptions``): ``"midpoint"``.
+    contacts
+        ``"embedded"`` (forces inside the equations of motion) or ``"augmented"`` (forces as NLP
+        variables tied to the contact model, Section 5.2.2).
+    inactive
+        Non-active points: ``"minimal"`` ignores them (M1), ``"all"`` gives every point a contact
+        force (M2), ``"guard"`` keeps them above the ground (M3), Section 5.3.
+    model
+        A :class:`robot.Model` to use instead of the humanoid.
+    compiled
+        Generate C for the per-piece derivatives and compile it once (cached on disk);
+        otherwise evaluate them in casadi's virtual machine.
+    parallel
+        Threads evaluating the pieces (casadi's map with "thread").
+    ipopt
+        Extra Ipopt options.
+    verbose
+        Print Ipopt's iteration log.
+    """
+
+    def __init__(self, task: str | Task, backend: str = "closed_form", transcription: str = "midpoint",
+                 contacts: str = "augmented", inactive: str = "minimal", model: robot.Model | None = None,
+                 compiled: bool = True, parallel: int = 1, ipopt: dict | None = None, verbose: bool = False):
+        if isinstance(task, str):
+            from ocp.humanoid import humanoid_task
+
+            task = humanoid_task(task)
+        if not isinstance(task, Task):
+            raise ValueError(f"task must be a task name or an ocp.Task, got {type(task).__name__}")
+        self.model = model or robot.humanoid(backend)
+        self.task = task
+        self.scheme = make_transcription(transcription)
+        from ocp.contacts import formulation
+        from ocp.formulation import INACTIVE_POLICIES
+
+        formulation(contacts)
+        if inactive not in INACTIVE_POLICIES:
+            raise ValueError(f"unknown inactive-contact policy {inactive!r}; choose one of {', '.join(INACTIVE_POLICIES)}")
+        check_task(self.model, task)
+        self.contacts, self.inactive, self.compiled, self.parallel = contacts, inactive, compiled, parallel
+        self.ipopt = check_ipopt(ipopt or {})
+        self.verbose = verbose
+
+    def layout(self) -> Layout:
+        """The NLP's variable blocks, without building it."""
+        form = Formulation(self.model, self.task, self.contacts, self.inactive, False, self.scheme.parameters)
+        return self.scheme.layout(self.model.nq, self.task.N, form.contact.variables(form.points.n_forces))
+
+    def _key(self, pseudo_static: bool) -> tuple:
+        return (id(self.model), structure(self.task), self.scheme.name, self.contacts, self.inactive, pseudo_static,
+                self.compiled, self.parallel)
+
+    def nlp(self, pseudo_static: bool) -> NLP:
+        """The built NLP of one phase, from the process-wide cache when its structure was built."""
+        key = self._key(pseudo_static)
+        if key not in _CACHE:
+            _MODELS[id(self.model)] = self.model
+            _CACHE[key] = _build(self.model, self.task, self.scheme, self.contacts, self.inactive, pseudo_static,
+                                 self.compiled, self.parallel, log=print if self.verbose else None)
+        return _CACHE[key]
+
+    def with_values(self, weights=None, contact: ContactModel | None = None, foot=None, start=None, goal=None,
+                    T: float | None = None, q_lower=None, q_upper=None) -> Task:
+        """The task with new parameter values; its structure stays the one built."""
+        task = self.task
+        if weights is not None:
+            task = task.with_weights(weights)
+        if foot is not None:  # every term that has feet takes the new ones
+            task = replace(task, constraints=tuple(
+                replace(t, foot=foot) if "foot" in {f.name for f in fields(t)} else t for t in task.constraints))
+        changes = {k: v for k, v in (("contact", contact), ("start", start), ("goal", goal), ("T", T),
+                                     ("q_lower", q_lower), ("q_upper", q_upper)) if v is not None}
+        return replace(task, **changes) if changes else task
+
+    def solve(self, weights=None, contact: ContactModel | None = None, foot=None, start=None, goal=None,
+              T: float | None = None, q_lower=None, q_upper=None, initial_guess: Result | None = None,
+              warm_start: bool = False, pseudo_static: bool = True, task: Task | None = None) -> Result:
+        """Solve with new values (each None keeps the task's) and return a :class:`Result`.
+
+        Parameters
+        ----------
+        weights
+            {cost term name: weight} or :class:`ocp.humanoid.Weights`.
+        contact, foot
+            Smooth-contact parameters; feet of the task's foot constraint.
+        start, goal, T, q_lower, q_upper
+            End postures (rad), horizon (s), joint bounds (rad).
+        initial_guess
+            A Result of the same N to start from, instead of the linear interpolation.
+        warm_start
+            Start the dynamic stage of PS+D from the pseudo-static multipliers as well as its
+            primal solution, with a small initial barrier parameter.
+        pseudo_static
+            Solve first without inertial terms and start the full dynamics from it (PS+D).
+        task
+            A whole Task of the same structure, instead of the changes above.
+        """
+        t_start = time.perf_counter()
+        if task is None:
+            task = self.with_values(weights, contact, foot, start, goal, T, q_lower, q_upper)
+        elif structure(task) != structure(self.task):
+            raise ValueError(f"task {task.name!r} has another structure than the built one: build a new Problem")
+        check_task(self.model, task)
+        if initial_guess is not None and not isinstance(initial_guess, Result):
+            raise ValueError(f"initial_guess must be a Result or None, got {type(initial_guess).__name__}")
+        lower, upper = joint_bounds(self.model, task)
+        options = {"transcription": self.scheme.name, "contacts": self.contacts, "inactive": self.inactive,
+                   "pseudo_static": pseudo_static, "warm_start": warm_start, "N": task.N, "T": task.T,
+                   "ipopt": dict(self.ipopt), "compiled": self.compiled}
+
+        phases, x, duals, nlp, sol = [], None, None, None, None
+        kinds = [("pseudo_static", True), ("dynamic", False)] if pseudo_static else [("dynamic", False)]
+        for name, static in kinds:
+            t0 = time.perf_counter()
+            cached = self._key(static) in _CACHE
+            nlp = self.nlp(static)
+            ipopt = {**WARM_START, **self.ipopt} if duals is not None else self.ipopt
+            solver = nlp.solver(_solver_options(self.verbose, ipopt), f"{task.name}_{name}")
+            p = nlp.form.spec.pack(nlp.form.parameter_values(task, self.scheme.parameter_values(task)))
+            lbx, ubx = self.scheme.bounds(nlp.layout, lower, upper, task.start, task.goal)
+            x0 = self._guess(nlp, task, p, initial_guess) if x is None else x
+            setup = time.perf_counter() - t0
+            if self.verbose:
+                print(f"== {task.name}: {name.replace('_', '-')} stage, {nlp.layout.n_variables} variables, "
+                      f"{nlp.block.ng} constraints ({'cached' if cached else f'built in {nlp.build_time:.1f} s'}) ==",
+                      flush=True)
+            t1 = time.perf_counter()
+            sol = _run(solver, x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=nlp.block.lbg, ubg=nlp.block.ubg, **(duals or {}))
+            wall_time = time.perf_counter() - t1
+            stats = solver.stats()
+            x = np.array(sol["x"]).ravel()
+            if stats["return_status"] == "Invalid_Option":
+                raise ValueError(f"Ipopt rejected an option of {self.ipopt} (see its message above)")
+            if warm_start:
+                duals = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
+            phases.append(Phase(
+                name=name, status=stats["return_status"], success=bool(stats["success"]),
+                iterations=int(stats["iter_count"]), wall_time=wall_time, build_time=setup,
+                timings={k: float(v) for k, v in stats.items() if k.startswith("t_wall_")},
+            ))
+            if not phases[-1].success:
+                break  # a failed stage is reported, never used to warm-start the next
+        result = _result(self.model, task, nlp, x, p, np.array(sol["g"]).ravel(), lbx, ubx, phases, options)
+        result.phases[0].build_time += time.perf_counter() - t_start - sum(
+            ph.wall_time + ph.build_time for ph in phases)  # the readout, counted once
+        return result
+
+    def _guess(self, nlp: NLP, task: Task, p: np.ndarray, initial: Result | None) -> np.ndarray:
+        lay = nlp.layout
+        if initial is not None:
+            if initial.q.shape != lay.sizes["q"]:
+                raise ValueError(f"initial_guess has {initial.q.shape[0] - 1} intervals, the problem {task.N}")
+            guess = {"q": initial.q, "v": initial.v, "u": initial.u}
+        else:
+            guess = self.scheme.initial_guess(lay, task.start, task.goal, task.T)
+        extra = [b.name for b in lay.blocks if b.name not in guess]
+        if extra:  # contact variables: the contact model's forces along the guess
+            if initial is not None:
+                modelled = initial.forces[:, list(nlp.form.points.force_points)]
+            else:
+                x = lay.pack({**guess, **{name: np.zeros(lay.sizes[name]) for name in extra}})
+                stage = next(s for s in nlp.stages if "modelled" in s.outputs)
+                modelled = np.array(nlp.modelled(x[stage.index], p, stage.data)).T.reshape(task.N, -1, 2)
+            guess.update(nlp.form.contact.initial_guess(modelled))
+        return lay.pack(guess)
+
+
+def _run(solver, **arguments):
+    """Call Ipopt; a Ctrl-C stops it and is raised again (casadi would report it as a failure)."""
+    interrupted = []
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        def on_interrupt(signum, frame):
+            interrupted.append(signum)
+            raise KeyboardInterrupt
+
+        previous = signal.signal(signal.SIGINT, on_interrupt)
+    try:
+        sol = solver(**arguments)
+    except (KeyboardInterrupt, RuntimeError):
+        if interrupted:
+            raise KeyboardInterrupt("Ipopt was interrupted") from None
+        raise
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+    if interrupted:
+        raise KeyboardInterrupt("Ipopt was interrupted")
+    return sol
+
+
+def _solver_options(verbose: bool, ipopt: dict | None) -> dict:
+    opts = dict(IPOPT_DEFAULTS)
+    opts["print_level"] = 5 if verbose else 0
+    opts["sb"] = "yes"  # no banner
+    opts.update(ipopt or {})
+    return {"ipopt": opts, "print_time": False, "error_on_fail": False}
+
+
+def _result(model, task: Task, nlp: NLP, x, p, g, lbx, ubx, phases, options) -> Result:
+    form, lay, N = nlp.form, nlp.layout, task.N
+    blocks = lay.unpack(x)
+    out = nlp.readout(x, p)
+    interval, node = out["interval"], out["node"]
+    pts = form.points
+    per_point = np.zeros((N, model.n_points, 2))
+    forces = interval["forces"].reshape(N, pts.n_forces, 2)
+    for j, k in enumerate(pts.force_points):
+        per_point[:, k] = forces[:, j]
+    points = np.array(model.points.map(N + 1)(blocks["q"].T)).reshape(2, model.n_points, N + 1, order="F")
+    points = points.transpose(2, 0, 1)
+    costs = {t.name: float(sum(o[f"cost:{t.name}"].sum() for o in (interval, node) if f"cost:{t.name}" in o))
+             for t in task.costs}
+
+    lbg, ubg = nlp.block.lbg, nlp.block.ubg
+    equality = lbg == ubg
+    max_defect = float(np.max(np.abs(g[equality] - lbg[equality]), initial=0.0))
+    validation = {"max_defect": max_defect}
+    notes = []
+    for term in task.constraints:
+        if term.report:
+            values = (interval if term.needs_inputs else node).get(term.name, np.zeros((0,)))
+            validation[term.report] = float(np.min(values)) if values.size else np.inf
+    guard = node.get("guard", np.zeros((N + 1, 0)))[1:-1]
+    validation["min_guard_height"] = float(np.min(guard)) if guard.size else np.inf
+    inequality = ~equality
+    worst = np.maximum(lbg[inequality] - g[inequality], g[inequality] - ubg[inequality])
+    validation["max_inequality_violation"] = float(np.max(worst, initial=0.0))
+    heights = points[:, 1, :] if task.ground else np.zeros_like(points[:, 1, :])
+    validation["max_penetration"] = float(max(0.0, -np.min(heights[:, list(pts.active)], initial=0.0)))
+    validation["max_inactive_penetration"] = float(max(0.0, -np.min(heights[:, list(pts.others)], initial=0.0)))
+    # Ipopt relaxes bounds by bound_relax_factor (1e-8, relative) while it iterates.
+    slack = 1e-7 * (1 + np.abs(lbx[np.isfinite(lbx)]).max(initial=0))
+    validation["bounds_ok"] = bool(np.all(x >= lbx - slack) and np.all(x <= ubx + slack))
+    if max_defect >= DEFECT_TOL:
+        notes.append(f"equations violated by {max_defect:.2g}")
+    if validation["max_inequality_violation"] >= MARGIN_TOL:
+        notes.append(f"an inequality is violated by {validation['max_inequality_violation']:.2g}")
+    if validation["max_inactive_penetration"] >= PENETRATION_TOL:
+        notes.append(f"a point without an active contact is {1000 * validation['max_inactive_penetration']:.0f} mm "
+                     "below the ground")
+    if not validation["bounds_ok"]:
+        notes.append("a variable is outside its bounds")
+    validation["ok"] = not notes
+    validation["notes"] = notes
+
+    foot_values = next((interval[t.name] for t in task.constraints if t.report == "min_foot_margin"), np.zeros((N, 0)))
+    grids = {b.name: b.grid for b in lay.blocks}
+    grids.update({"forces": "intervals", "hinge": "intervals", "foot_margins": "intervals", "points": "nodes"})
+    return Result(
+        task=task.name, backend=model.backend, options=options, point_names=tuple(model.point_names),
+        active=tuple(task.contacts), t=np.linspace(0.0, task.T, N + 1), q=blocks["q"], v=blocks["v"], u=blocks["u"],
+        forces=per_point, hinge=interval["reaction"], foot_margins=foot_values, points=points, costs=costs,
+        phases=phases, validation=validation, definition=task,
+        model={"name": model.name, "backend": model.backend, "nq": model.nq, "urdf": model.urdf},
+        versions=versions(), grids={k: v for k, v in grids.items() if k in ("q", "v", "u", *Result.ARRAYS)},
+    )

@@ -1,0 +1,293 @@
+"""Writing outputs so that nothing is lost and nothing is left half-written.
+
+- :func:`write_json` / :func:`dumps_json`: strict JSON (no ``Infinity``/``NaN``: they become null).
+- :func:`write_atomic`: one file, replaced whole or not at all.
+- :func:`staged`: a whole output folder, replaced whole or not at all, by one process at a time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import errno
+import fcntl
+import json
+import math
+import os
+import re
+import secrets
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+RESULT_FILES = frozenset({"result.npz", "result.json"})
+# The names viz writes (viz.figures.FIGURES and the page); listed here so that storage needs no
+# matplotlib. tests/test_storage.py checks that the two lists agree.
+FIGURE_FILES = frozenset({"filmstrip.png", "states_inputs.png", "heel.png", "hand_forces.png", "costs.png",
+                          "animation.html"})
+OUTPUT_FILES = RESULT_FILES | FIGURE_FILES
+
+_REASONS = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded", errno.EFBIG: "file-size limit",
+            errno.EACCES: "permission denied", errno.EPERM: "permission denied", errno.EROFS: "read-only file system",
+            errno.ENOTDIR: "a parent is a file, not a folder", errno.EEXIST: "a file is in the way"}
+
+
+class OutputError(OSError):
+    """An output could not be written; the message names the path and the reason."""
+
+    @classmethod
+    def from_oserror(cls, path, err: OSError) -> "OutputError":
+        if isinstance(err, OutputError):
+            return err
+        return cls(err.errno, f"{path}: {_REASONS.get(err.errno, err.strerror or str(err))}")
+
+    def __str__(self) -> str:  # just the message, without OSError's "[Errno 28]"
+        return self.strerror or super().__str__()
+
+
+# -- JSON ----------------------------------------------------------------------------------------
+
+def _plain(obj):
+    """``obj`` with numpy types as Python ones, tuples as lists and non-finite floats as None."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    return obj
+
+
+def dumps_json(obj) -> str:
+    """Strict JSON text of ``obj`` (non-finite floats as null; numpy scalars and arrays allowed)."""
+    return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"
+
+
+def write_json(path, obj) -> Path:
+    return write_atomic(path, dumps_json(obj))
+
+
+# -- one file ------------------------------------------------------------------------------------
+
+_TEMP = re.compile(r"\..+\.[0-9a-f]{16}\.tmp")  # write_atomic's temp names, never a user's file
+
+
+def write_atomic(path, data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` through a temp file in the same folder and os.replace: a reader,
+    a crash or a full disk sees the old file or the new one, never a part."""
+    path = Path(path)
+    data = data.encode() if isinstance(data, str) else data
+    temp = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp")
+    try:
+        fd = os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies, as for open()
+        try:
+            view = memoryview(data)
+            while view:  # os.write may write less than asked
+                view = view[os.write(fd, view):]
+            os.fsync(fd)  # the data is on disk before the name points at it
+        finally:
+            os.close(fd)
+        os.replace(temp, path)
+    except BaseException as err:
+        with contextlib.suppress(OSError):
+            os.unlink(temp)
+        if isinstance(err, OSError):
+            raise OutputError.from_oserror(path, err) from err
+        raise
+    return path
+
+
+# -- a whole folder ------------------------------------------------------------------------------
+
+@contextlib.contextmanager
+def staged(directory, replaces=OUTPUT_FILES):
+    """Write the folder ``directory`` as a whole: yields an empty staging folder to write into.
+
+    On enter the target is checked (an OutputError if it cannot be written: call this before any
+    expensive work) and locked against other processes. On normal exit the files of the old
+    target whose names are not in ``replaces`` are carried over (a user's own files survive) and
+    the staging folder takes the target's place in one atomic rename. On an exception the target
+    is left exactly as it was. Nested use on the yielded folder works (it is another path).
+    """
+    target = _check_target(directory)
+    lock = _lock(target, directory)
+    try:
+        _remove_leftovers(target.parent, target.name)
+        stage = _make_stage(target)
+        try:
+            yield stage
+            _carry_over(target, stage, set(replaces))
+            _swap(stage, target)  # the one step that changes the target, atomic
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
+        shutil.rmtree(stage, ignore_errors=True)  # the old folder, now under the staging name
+    finally:
+        _unlock(lock)
+
+
+def _check_target(directory) -> Path:
+    if str(directory).strip() == "":
+        raise OutputError(errno.EINVAL, "the output folder is an empty path")
+    given = Path(directory)
+    for path in (given, *given.parents):  # the nearest existing one must be a folder
+        if path.exists():
+            if not path.is_dir():
+                raise OutputError(errno.ENOTDIR, f"{path} is a file, not a folder")
+            break
+    target = Path(os.path.realpath(given))  # a symlinked target: replace the folder it points to
+    if target.parent == target:
+        raise OutputError(errno.EINVAL, f"{directory} cannot be replaced (it is a root folder)")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError.from_oserror(directory, err) from err
+    return target
+
+
+def _lock_path(target: Path) -> Path:
+    return target.with_name(f".{target.name}.lock")
+
+
+def _lock(target: Path, shown) -> tuple[int, Path]:
+    """An exclusive flock on ``.<name>.lock`` beside the target, or an OutputError naming its holder."""
+    path = _lock_path(target)
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as err:  # the parent is not writable: found before any work is done
+            raise OutputError.from_oserror(target.parent, err) from err
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise OutputError(errno.EBUSY, f"{shown} is being written by another process (pid {pid})") from None
+        # The previous holder unlinks the file when done; if it did so after our open, we hold a
+        # lock on a file nobody else will see: start again on the current one.
+        with contextlib.suppress(FileNotFoundError):
+            if os.path.samestat(os.stat(path), os.fstat(fd)):
+                break
+        os.close(fd)
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return fd, path
+
+
+def _unlock(lock: tuple[int, Path]) -> None:
+    fd, path = lock
+    with contextlib.suppress(OSError):
+        os.unlink(path)  # while still locked, so that no one can lock it in between (see _lock)
+    os.close(fd)
+
+
+def _stage_prefix(name: str) -> str:
+    return f".{name}.staging-"
+
+
+def _remove_leftovers(parent: Path, name: str) -> None:
+    """Staging folders of ``name`` left by a killed process (we hold the lock: none is live), with
+    the stagings and locks of nested writes into them."""
+    pattern = re.compile(re.escape(_stage_prefix(name)) + r"[0-9a-f]{16}")
+    for entry in os.listdir(parent):
+        if pattern.fullmatch(entry):
+            shutil.rmtree(parent / entry, ignore_errors=True)
+            with contextlib.suppress(OSError):
+                os.unlink(parent / f".{entry}.lock")
+            _remove_leftovers(parent, entry)
+
+
+def _make_stage(target: Path) -> Path:
+    stage = target.with_name(_stage_prefix(target.name) + secrets.token_hex(8))
+    try:
+        os.mkdir(stage, 0o777)  # umask applies, as for a folder made by mkdir
+        if target.is_dir():
+            os.chmod(stage, target.stat().st_mode & 0o7777)  # the folder keeps its permissions
+    except OSError as err:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise OutputError.from_oserror(target.parent, err) from err
+    return stage
+
+
+def _link_or_copy(src, dst) -> None:
+    try:
+        os.link(src, dst, follow_symlinks=False)
+    except OSError:  # another filesystem, or links not allowed
+        shutil.copy2(src, dst, follow_symlinks=False)
+
+
+def _carry_over(target: Path, stage: Path, replaces: set[str]) -> None:
+    """Put into ``stage`` what the target has and the new output does not replace."""
+    if not target.is_dir():
+        return
+    try:
+        for entry in os.scandir(target):
+            dst = stage / entry.name
+            if entry.name in replaces or _TEMP.fullmatch(entry.name) or os.path.lexists(dst):
+                continue
+            if entry.is_dir(follow_symlinks=False):
+                shutil.copytree(entry.path, dst, symlinks=True, copy_function=_link_or_copy)
+            else:
+                _link_or_copy(entry.path, dst)
+    except OSError as err:
+        raise OutputError.from_oserror(target, err) from err
+
+
+_RENAME_EXCHANGE = 2  # linux/fs.h
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two paths (Linux renameat2); False if this system or filesystem cannot."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    renameat2 = getattr(libc, "renameat2", None)
+    if renameat2 is None:
+        return False
+    at_fdcwd = -100
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
+
+
+def _swap(stage: Path, target: Path) -> None:
+    """Put ``stage`` at ``target``; afterwards ``stage`` holds the old target (if there was one)."""
+    try:
+        if not os.path.lexists(target):
+            os.rename(stage, target)
+        elif not _exchange(stage, target):
+            warnings.warn(f"this filesystem cannot swap folders atomically: {target} is replaced by two "
+                          "renames, and a crash in between leaves it under a hidden name beside it",
+                          RuntimeWarning, stacklevel=4)
+            aside = target.with_name(f".{target.name}.old-{secrets.token_hex(8)}")  # never cleaned automatically
+            os.rename(target, aside)
+            try:
+                os.rename(stage, target)
+            except OSError:
+                os.rename(aside, target)
+                raise
+            os.rename(aside, stage)
+        _fsync_dir(target.parent)
+    except OSError as err:
+        raise OutputError.from_oserror(target, err) from err
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+__all__ = ["FIGURE_FILES", "OUTPUT_FILES", "RESULT_FILES", "OutputError", "dumps_json", "staged",
+           "write_atomic", "write_json"]

@@ -1,0 +1,121 @@
+"""Midpoint-rule collocation (thesis Section 4.1.3): the one place the midpoint rule lives.
+
+States q, v at the N + 1 nodes; torques u and contact variables constant on each interval.
+On interval i the equations of motion hold at the midpoint (q_m, v_m) = average of the nodes
+with a = (v_{i+1} - v_i) / dt, and q_{i+1} - q_i = v_m dt ties the nodes together. Terms of
+the state alone are summed over the nodes times dt (the thesis's L_qd and L_yH), terms with
+inputs over the intervals at their midpoints times dt.
+
+Variable blocks, time-major: q (N+1, nq), v (N+1, nq), u (N, nq) and the contact
+formulation's (N, ...) blocks (augmented: f (N, n_forces, 2), [F_t, F_n] last).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ocp.assembly import Block, Layout, Stage
+
+NODES, INTERVALS = "nodes", "intervals"
+
+
+class Midpoint:
+    name = "midpoint"
+    parameters = {"dt": 1}
+
+    def parameter_values(self, task) -> dict:
+        return {"dt": task.T / task.N}
+
+    def layout(self, nq: int, N: int, variables: dict[str, tuple[int, int]]) -> Layout:
+        blocks = [Block("q", (N + 1, nq), NODES), Block("v", (N + 1, nq), NODES), Block("u", (N, nq), INTERVALS)]
+        # A (rows, cols) symbol per interval is stored (N, cols, rows): vec order, time-major.
+        blocks += [Block(name, (N, *shape[::-1]), INTERVALS) for name, shape in variables.items()]
+        return Layout(tuple(blocks))
+
+    @staticmethod
+    def times(grid: str, t_nodes: np.ndarray) -> np.ndarray:
+        return t_nodes if grid == NODES else (t_nodes[1:] + t_nodes[:-1]) / 2
+
+    def stages(self, form, layout: Layout) -> list[Stage]:
+        model, N, nq = form.model, layout.sizes["q"][0] - 1, form.model.nq
+        dt = form.params["dt"]
+        index = layout.unpack(np.arange(layout.n_variables))
+
+        # The interval: z = [q_i, q_i+1, v_i, v_i+1, u_i, contact variables_i].
+        q0, q1, v0, v1, u = (ca.SX.sym(s, nq) for s in ("q0", "q1", "v0", "v1", "u"))
+        variables = form.variables()
+        s = ca.SX.sym("s")  # t / T at the midpoint
+        qm, vm, am = (q0 + q1) / 2, (v0 + v1) / 2, (v1 - v0) / dt
+        at = form.interval(qm, vm, am, u, variables, s)
+        rows = [("dynamics", at["dynamics"], 0.0, 0.0), ("kinematics", q1 - q0 - vm * dt, 0.0, 0.0)]
+        rows += at["constraints"]
+        g = ca.vertcat(*[r[1] for r in rows])
+        lbg = np.concatenate([np.broadcast_to(r[2], r[1].numel()) for r in rows])
+        ubg = np.concatenate([np.broadcast_to(r[3], r[1].numel()) for r in rows])
+        costs = {f"cost:{k}": v * dt for k, v in at["costs"].items()}
+        outputs = {**{r[0]: r[1] for r in rows}, **costs, "forces": at["forces"], "modelled": at["modelled"],
+                   "reaction": at["reaction"]}
+        var_index = [index[name].reshape(N, -1) for name in variables]
+        interval = Stage(
+            name="interval", z=ca.vertcat(q0, q1, v0, v1, u, *[ca.vec(v) for v in variables.values()]),
+            p=form.p, d=s, g=g, c=sum(costs.values()) if costs else ca.SX(0),
+            index=np.hstack([index["q"][:-1], index["q"][1:], index["v"][:-1], index["v"][1:], index["u"], *var_index]).T,
+            data=((np.arange(N) + 0.5) / N)[None, :],
+            lbg=lbg[:, None].repeat(N, axis=1), ubg=ubg[:, None].repeat(N, axis=1), outputs=outputs, grid=INTERVALS,
+        )
+
+        # The node: z = [q_k, v_k], d = t_k / T.
+        q, v, s = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("s")
+        node_costs, node_rows = form.state(q, v, s)
+        g = ca.vertcat(*[r[1] for r in node_rows]) if node_rows else ca.SX(0, 1)
+        lb = np.concatenate([np.broadcast_to(r[2], r[1].numel()) for r in node_rows]) if node_rows else np.zeros(0)
+        ub = np.concatenate([np.broadcast_to(r[3], r[1].numel()) for r in node_rows]) if node_rows else np.zeros(0)
+        lbg, ubg = lb[:, None].repeat(N + 1, axis=1), ub[:, None].repeat(N + 1, axis=1)
+        at_ends = np.concatenate([np.full(r[1].numel(), r[4]) for r in node_rows]) if node_rows else np.zeros(0, bool)
+        lbg[np.ix_(~at_ends, [0, N])] = -np.inf  # the fixed end postures need not meet these
+        ubg[np.ix_(~at_ends, [0, N])] = np.inf
+        costs = {f"cost:{k}": v * dt for k, v in node_costs.items()}
+        node = Stage(
+            name="node", z=ca.vertcat(q, v), p=form.p, d=s, g=g, c=sum(costs.values()) if costs else ca.SX(0),
+            index=np.hstack([index["q"], index["v"]]).T, data=(np.arange(N + 1) / N)[None, :],
+            lbg=lbg, ubg=ubg, outputs={**{r[0]: r[1] for r in node_rows}, **costs}, grid=NODES,
+        )
+        return [interval, node]
+
+    def bounds(self, layout: Layout, lower, upper, start, goal) -> tuple[np.ndarray, np.ndarray]:
+        """Joint bounds on every node; start and goal fixed, at rest; everything else free."""
+        lo = {b.name: np.full(b.shape, -np.inf) for b in layout.blocks}
+        hi = {b.name: np.full(b.shape, np.inf) for b in layout.blocks}
+        lo["q"][:], hi["q"][:] = lower, upper
+        lo["q"][0] = hi["q"][0] = start
+        lo["q"][-1] = hi["q"][-1] = goal
+        for arr in (lo, hi):
+            arr["v"][0] = arr["v"][-1] = 0.0
+        return layout.pack(lo), layout.pack(hi)
+
+    def initial_guess(self, layout: Layout, start, goal, T: float) -> dict[str, np.ndarray]:
+        """Section 4.1.4: joint angles interpolated linearly, their constant rate, zero torques."""
+        N = layout.sizes["u"][0]
+        s = np.linspace(0.0, 1.0, N + 1)[:, None]
+        start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+        v = np.tile((goal - start) / T, (N + 1, 1))
+        v[0] = v[-1] = 0.0
+        return {"q": start + s * (goal - start), "v": v, "u": np.zeros(layout.sizes["u"])}
+
+    def sample(self, values: dict[str, np.ndarray], grids: dict[str, str], t_nodes: np.ndarray, t) -> dict:
+        """Values at times ``t``: node blocks interpolated linearly (the rule's straight lines
+        between nodes), interval blocks held constant over their interval."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if np.any(t < t_nodes[0] - 1e-12) or np.any(t > t_nodes[-1] + 1e-12):
+            raise ValueError(f"sample times must lie in [{t_nodes[0]:g}, {t_nodes[-1]:g}] s")
+        interval = np.clip(np.searchsorted(t_nodes, t, side="right") - 1, 0, len(t_nodes) - 2)
+        out = {}
+        for name, array in values.items():
+            if grids[name] == NODES:
+                flat = array.reshape(array.shape[0], -1)
+                cols = [np.interp(t, t_nodes, flat[:, j]) for j in range(flat.shape[1])]
+                out[name] = np.stack(cols, axis=-1).reshape((t.size, *array.shape[1:]))
+            else:
+                out[name] = array[interval]
+        return out

@@ -1,0 +1,262 @@
+"""The compiled-derivative cache: keyed without codegen, self-checking, and clear when it fails."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ocp import codegen
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+
+def functions(scale: float = 1.0) -> dict[str, dict[str, ca.Function]]:
+    """A stage-like dict of small SX Functions: f(x, p) = scale * sin(x) * p and its derivatives."""
+    x, p, lam, sigma = ca.SX.sym("x", 3), ca.SX.sym("p", 2), ca.SX.sym("lam", 3), ca.SX.sym("sigma")
+    g = scale * ca.sin(x) * p[0] + p[1] * x**2
+    c = ca.sumsqr(g)
+    lag = sigma * c + ca.dot(lam, g)
+    return {"s": {
+        "eval": ca.Function("s_eval", [x, p], [g, c]),
+        "grad": ca.Function("s_grad", [x, p], [ca.gradient(c, x)]),
+        "jac": ca.Function("s_jac", [x, p], [ca.vec(ca.densify(ca.jacobian(g, x)))]),
+        "hess": ca.Function("s_hess", [x, p, lam, sigma], [ca.vec(ca.densify(ca.hessian(lag, x)[0]))]),
+    }}
+
+
+def check(compiled, reference) -> None:
+    """The compiled Functions agree with the SX ones at a few random points."""
+    rng = np.random.default_rng(3)
+    for stage, group in reference.items():
+        for kind, f in group.items():
+            assert compiled[stage][kind].class_name() == ("SXFunction" if kind == "eval" else "External")
+            for _ in range(3):
+                args = [rng.normal(size=f.size_in(i)) for i in range(f.n_in())]
+                for got, want in zip(compiled[stage][kind].call(args), f.call(args)):
+                    np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-12, atol=1e-12)
+
+
+def library(cache: Path, scale: float = 1.0) -> Path:
+    return cache / "ocp" / codegen._key(functions(scale), ("-O1",)) / "stages.so"
+
+
+def run(script: str, env: dict[str, str], cache: Path) -> subprocess.CompletedProcess:
+    """A fresh process, so a crash on loading (SIGBUS) shows as its exit code."""
+    prelude = (f"import sys; sys.path[:0] = [{str(HERE)!r}, {str(ROOT)!r}]\n"
+               "from test_codegen import functions, check\nfrom ocp import codegen\n")
+    return subprocess.run([sys.executable, "-c", prelude + textwrap.dedent(script)], capture_output=True, text=True,
+                          env={**os.environ, "GETUP_CACHE": str(cache), **env}, timeout=120)
+
+
+COMPILE_AND_CHECK = "check(codegen.compile_functions(functions()), functions()); print('ok')"
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch) -> Path:
+    monkeypatch.setenv("GETUP_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def test_results_equal_the_sx_functions(cache):
+    reference = functions()
+    compiled = codegen.compile_functions(reference)
+    check(compiled, reference)
+    assert compiled["s"]["eval"] is reference["s"]["eval"]  # eval stays in casadi's VM
+    assert library(cache).is_file() and (library(cache).parent / "stages.sha256").is_file()
+    assert not list(library(cache).parent.glob(".staging-*"))  # the staging folder is cleaned up
+
+
+def test_warm_cache_does_no_codegen_and_needs_no_compiler(cache, monkeypatch):
+    codegen.compile_functions(functions())
+    def forbidden(*args, **kwargs):
+        raise AssertionError("code generation on a warm cache")
+    monkeypatch.setattr(ca, "CodeGenerator", forbidden)
+    monkeypatch.setattr(codegen.subprocess, "run", forbidden)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check(codegen.compile_functions(functions()), functions())
+
+
+def test_key_follows_functions_and_flags():
+    assert codegen._key(functions(), ("-O1",)) == codegen._key(functions(), ("-O1",))  # rebuilt: same key
+    assert codegen._key(functions(2.0), ("-O1",)) != codegen._key(functions(), ("-O1",))
+    assert codegen._key(functions(), ("-O2",)) != codegen._key(functions(), ("-O1",))
+
+
+def test_warm_cache_in_a_process_without_compiler(cache, tmp_path):
+    codegen.compile_functions(functions())
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    env = {"PATH": str(empty), "CC": "/nonexistent"}
+    done = run(COMPILE_AND_CHECK, env, cache)  # same key in a new process, and no compiler needed
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
+    assert "Warning" not in done.stderr
+    cold = run("""
+        try:
+            codegen.compile_functions(functions(2.0))
+        except RuntimeError as e:
+            print(e)
+    """, env, cache)
+    assert "compiling the NLP derivatives needs a C compiler" in cold.stdout and "/nonexistent" in cold.stdout
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "empty"])
+def test_damaged_library_heals(cache, damage):
+    codegen.compile_functions(functions())
+    lib = library(cache)
+    data = lib.read_bytes()
+    lib.write_bytes({"truncated": data[: len(data) // 2], "garbage": b"garbage" * 100, "empty": b""}[damage])
+    done = run(COMPILE_AND_CHECK, {}, cache)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", (done.returncode, done.stderr)
+    assert f"{lib} does not match its checksum" in done.stderr
+    assert len(done.stderr.strip().splitlines()) <= 2  # the warning and the source line it points at
+    again = run(COMPILE_AND_CHECK, {}, cache)  # healed: no further warning
+    assert again.returncode == 0 and again.stderr == ""
+
+
+def test_library_that_does_not_load_heals(cache):
+    """A checksum that matches garbage (e.g. written by a broken tool) is caught by dlopen."""
+    codegen.compile_functions(functions())
+    lib = library(cache)
+    lib.write_bytes(b"garbage")
+    key = lib.parent.name
+    (lib.parent / "stages.sha256").write_text(f"sha256 {codegen._sha256(lib)}\nkey {key}\n")
+    with pytest.warns(UserWarning, match=r"^compiled-derivative library .*stages\.so does not load \(.*file too short"):
+        check(codegen.compile_functions(functions()), functions())
+
+
+def test_missing_checksum_recompiles(cache):
+    codegen.compile_functions(functions())
+    (library(cache).parent / "stages.sha256").unlink()
+    with pytest.warns(UserWarning, match="has no checksum file; recompiling"):
+        check(codegen.compile_functions(functions()), functions())
+    assert (library(cache).parent / "stages.sha256").is_file()
+
+
+@pytest.mark.parametrize("with_checksums", [True, False])
+def test_swapped_libraries_are_detected(cache, with_checksums):
+    codegen.compile_functions(functions(1.0))
+    codegen.compile_functions(functions(2.0))
+    one, two = library(cache, 1.0).parent, library(cache, 2.0).parent
+    for name in ["stages.so", "stages.sha256"] if with_checksums else ["stages.so"]:
+        (one / name).rename(one / "swap")
+        (two / name).rename(one / name)
+        (one / "swap").rename(two / name)
+    reason = "was recorded for key" if with_checksums else "does not match its checksum"
+    done = run("""
+        check(codegen.compile_functions(functions(1.0)), functions(1.0))
+        check(codegen.compile_functions(functions(2.0)), functions(2.0))
+        print('ok')
+    """, {}, cache)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
+    assert done.stderr.count(reason) == 2, done.stderr
+
+
+def test_failing_compiler_is_named(cache, monkeypatch):
+    monkeypatch.setenv("CC", "/bin/false")
+    with pytest.raises(RuntimeError) as error:
+        codegen.compile_functions(functions())
+    message = str(error.value)
+    assert "compiling the NLP derivatives failed" in message
+    assert "`/bin/false -O1 -fPIC -shared" in message and "exited with code 1" in message
+    assert "it printed nothing" in message
+    assert not library(cache).exists() and not list(library(cache).parent.glob(".staging-*"))
+
+
+def test_compiler_errors_are_shown(cache, monkeypatch, tmp_path):
+    fake = tmp_path / "fakecc"
+    fake.write_text("#!/bin/sh\necho 'stages.c:1: error: something is wrong' >&2\nexit 3\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    with pytest.raises(RuntimeError, match=r"(?s)exited with code 3; its last lines:\nstages.c:1: error: something"):
+        codegen.compile_functions(functions())
+
+
+def test_file_size_limit_is_reported(cache):
+    done = run("""
+        import resource, signal
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # so the write fails with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1000, resource.RLIM_INFINITY))
+        try:
+            codegen.compile_functions(functions())
+        except RuntimeError as e:
+            print(e)
+    """, {}, cache)
+    assert done.returncode == 0, done.stderr
+    message = done.stdout.strip()
+    assert "compiling the NLP derivatives" in message and "disk full or file-size limit" in message
+    assert f"writing {library(cache).parent}/.staging-" in message and "stages.c failed" in message
+    assert not list(library(cache).parent.glob(".staging-*")) and not library(cache).exists()
+    check(codegen.compile_functions(functions()), functions())  # without the limit it compiles
+
+
+@pytest.mark.parametrize("where", ["a file", "under a file"])
+def test_unusable_cache_falls_back_to_a_temporary_one(tmp_path, monkeypatch, where):
+    file = tmp_path / "file"
+    file.write_text("not a folder")
+    bad = file if where == "a file" else file / "cache"
+    monkeypatch.setenv("GETUP_CACHE", str(bad))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check(codegen.compile_functions(functions()), functions())
+        check(codegen.compile_functions(functions()), functions())  # warm in the temporary cache
+        check(codegen.compile_functions(functions(2.0)), functions(2.0))
+    messages = [str(w.message) for w in caught]
+    assert len(messages) == 1, messages  # once, in one line
+    assert messages[0].startswith(f"compiled-derivative cache {bad} is unusable (Not a directory")
+    assert "; using a temporary cache at " in messages[0] and "\n" not in messages[0]
+    tmp = Path(messages[0].rsplit(" ", 1)[1])
+    assert tmp.is_dir() and tmp != bad
+
+
+def test_temporary_cache_is_removed_at_exit(tmp_path):
+    file = tmp_path / "file"
+    file.write_text("")
+    done = run("""
+        import warnings
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            check(codegen.compile_functions(functions()), functions())
+        print(str(caught[0].message).rsplit(" ", 1)[1])
+    """, {}, file / "cache")
+    assert done.returncode == 0, done.stderr
+    assert not Path(done.stdout.strip()).exists()
+
+
+def test_no_usable_cache_at_all(tmp_path, monkeypatch):
+    file = tmp_path / "file"
+    file.write_text("")
+    monkeypatch.setenv("GETUP_CACHE", str(file / "cache"))
+    monkeypatch.setattr(codegen.tempfile, "tempdir", str(file / "tmp"))
+    with pytest.raises(RuntimeError) as error:
+        codegen.compile_functions(functions())
+    message = str(error.value)
+    assert "compiled-derivative cache" in message and str(file / "cache") in message and str(file / "tmp") in message
+
+
+@pytest.mark.parametrize("lock", [True, False])
+def test_concurrent_compiles_of_one_key(cache, lock):
+    """Four processes start compiling one key at once; without the lock their renames interleave."""
+    script = (f"import time; time.sleep(max(0.0, {__import__('time').time() + 1.0} - time.time()))\n"
+              + ("" if lock else "codegen.fcntl = type('nolock', (), {'flock': staticmethod(lambda *a: None), 'LOCK_EX': 2})\n")
+              + COMPILE_AND_CHECK)
+    prelude = (f"import sys; sys.path[:0] = [{str(HERE)!r}, {str(ROOT)!r}]\n"
+               "from test_codegen import functions, check\nfrom ocp import codegen\n")
+    env = {**os.environ, "GETUP_CACHE": str(cache)}
+    procs = [subprocess.Popen([sys.executable, "-c", prelude + script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=env) for _ in range(4)]
+    results = [p.communicate(timeout=120) + (p.returncode,) for p in procs]
+    for out, err, code in results:
+        assert code == 0 and out.strip() == "ok" and err == "", err
+    done = run(COMPILE_AND_CHECK, {}, cache)  # the published library and checksum agree
+    assert done.returncode == 0 and done.stderr == ""
+    assert not list(library(cache).parent.glob(".staging-*"))

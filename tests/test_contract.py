@@ -1,0 +1,115 @@
+"""One contract every registered transcription and contact formulation meets.
+
+Each pair: its assembled derivatives equal casadi's automatic ones, it swings up the double
+pendulum and solves a humanoid task at small N, ``sample(t)`` returns the nodes at the nodes, and
+its Result survives a save and load.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import robot
+from ocp.contacts import FORMULATIONS
+from ocp.humanoid import Weights, humanoid_task
+from ocp.problem import Problem
+from ocp.result import Result
+from ocp.tasks import Task
+from ocp.transcriptions import TRANSCRIPTIONS
+from robot.urdf import example_robot_urdf
+
+PAIRS = [(t, c) for t in TRANSCRIPTIONS for c in FORMULATIONS]
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    model = robot.load_urdf(example_robot_urdf("double_pendulum_description", "double_pendulum_simple.urdf"),
+                            points=["joint1", "link3"])
+    task = Task(name="swing_up", start=(np.pi, 0.0), goal=(0.0, 0.0), contacts=(),
+                costs=Weights(u=(1.0, 1.0), qd=0.01, qdd=0.01).terms(), N=30, T=2.0, ground=False,
+                q_lower=(-2 * np.pi, -2 * np.pi), q_upper=(2 * np.pi, 2 * np.pi))
+    return model, task
+
+
+@pytest.fixture(scope="module")
+def humanoid_results(models):
+    task = humanoid_task("standing_to_supine").with_options(N=20)
+    return {pair: Problem(task, model=models["pinocchio"], transcription=pair[0], contacts=pair[1]).solve()
+            for pair in PAIRS}
+
+
+@pytest.mark.parametrize("transcription, contacts", PAIRS)
+@pytest.mark.parametrize("inactive", ["minimal", "guard"])
+def test_assembled_derivatives_match_casadi_automatic_ones(models, rng, transcription, contacts, inactive):
+    """Gradient, constraint Jacobian and Lagrangian Hessian gathered from the pieces equal
+    casadi's own derivatives of the whole NLP, at a random point and random parameters."""
+    task = humanoid_task("supine_to_standing").with_options(N=4)
+    problem = Problem(task, model=models["closed_form"], transcription=transcription, contacts=contacts,
+                      inactive=inactive, compiled=False)
+    nlp = problem.nlp(pseudo_static=False)
+    block = nlp.block
+    x, p, f, g = (block.problem[k] for k in ("x", "p", "f", "g"))
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    reference = ca.Function("ref", [x, p, lam_f, lam_g], [
+        ca.gradient(f, x), ca.jacobian(g, x), ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])])
+    values = nlp.form.parameter_values(task, problem.scheme.parameter_values(task))
+    p0 = nlp.form.spec.pack(values) * rng.uniform(0.5, 1.5, nlp.form.spec.size)  # every parameter matters
+    x0 = problem._guess(nlp, task, p0, None)
+    x0 = x0 + 0.05 * rng.standard_normal(x0.size)
+    lf, lg = 0.7, rng.standard_normal(g.numel())
+    grad_ref, jac_ref, hess_ref = (np.array(ca.densify(m)) for m in reference(x0, p0, lf, lg))
+    _, grad = block.options["grad_f"](x0, p0)
+    _, jac = block.options["jac_g"](x0, p0)
+    hess = block.options["hess_lag"](x0, p0, lf, lg)
+    np.testing.assert_allclose(np.array(grad).ravel(), grad_ref.ravel(), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.array(ca.densify(jac)), jac_ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.array(ca.densify(hess)), hess_ref, rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.solve
+@pytest.mark.parametrize("transcription, contacts", PAIRS)
+def test_double_pendulum_swings_up(pendulum, transcription, contacts):
+    model, task = pendulum
+    result = Problem(task, model=model, transcription=transcription, contacts=contacts).solve(pseudo_static=False)
+    assert result.success, result.summary()
+    tip = result.points[:, 1, 1]
+    assert tip[0] == pytest.approx(-0.3) and tip[-1] == pytest.approx(0.3)
+
+
+@pytest.mark.solve
+@pytest.mark.parametrize("pair", PAIRS, ids=lambda p: "-".join(p))
+def test_humanoid_task_converges(humanoid_results, pair):
+    result = humanoid_results[pair]
+    assert result.success, result.summary()
+    np.testing.assert_allclose(result.q[[0, -1]], np.array([result.definition.start, result.definition.goal]),
+                               atol=1e-7)
+    assert result.forces[:, result.point_names.index("hand"), 1].max() > 50.0
+
+
+@pytest.mark.solve
+@pytest.mark.parametrize("pair", PAIRS, ids=lambda p: "-".join(p))
+def test_sample_gives_the_nodes_at_the_nodes(humanoid_results, pair):
+    result = humanoid_results[pair]
+    at_nodes = result.sample(result.t, names=("q", "v", "points"))
+    for name in ("q", "v", "points"):
+        np.testing.assert_allclose(at_nodes[name], getattr(result, name), atol=1e-12)
+    # Inputs are held over their interval: inside interval i the sample is u_i.
+    inside = result.times("u")
+    np.testing.assert_array_equal(result.sample(inside, names=("u",))["u"], result.u)
+    with pytest.raises(ValueError, match="sample times must lie in"):
+        result.sample([result.t[-1] + 1.0])
+
+
+@pytest.mark.solve
+@pytest.mark.parametrize("pair", PAIRS, ids=lambda p: "-".join(p))
+def test_save_and_load_round_trip(humanoid_results, pair, tmp_path):
+    result = humanoid_results[pair]
+    result.save(tmp_path)
+    loaded = Result.load(tmp_path)
+    for name in Result.ARRAYS:
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(result, name))
+    assert loaded.definition == result.definition
+    assert loaded.options == result.options and loaded.costs == result.costs and loaded.phases == result.phases
+    assert loaded.grids == result.grids and loaded.model == result.model and loaded.success == result.success

@@ -1,0 +1,98 @@
+"""A Problem built once and solved many times: named parameters, nothing rebuilt, same answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ocp import problem as problem_module
+from ocp import studies
+from ocp.humanoid import Weights, humanoid_task
+from ocp.parameters import ParameterSpec
+from ocp.problem import Problem
+from robot import postures
+from robot.contact import ContactModel
+
+N = 20
+
+
+@pytest.fixture(scope="module")
+def task():
+    return humanoid_task("standing_to_supine").with_options(N=N)
+
+
+def test_parameters_are_declared_once_by_name():
+    spec = ParameterSpec()
+    spec.add("dt")
+    spec.add("L_u.weight", 3)
+    np.testing.assert_array_equal(spec.pack({"L_u.weight": [1, 2, 3], "dt": 0.5}), [0.5, 1, 2, 3])
+    assert spec.unpack([0.5, 1, 2, 3])["L_u.weight"].tolist() == [1, 2, 3]
+    with pytest.raises(ValueError, match="declared twice"):
+        spec.add("dt")
+    with pytest.raises(ValueError, match=r"missing \['dt'\]"):
+        spec.pack({"L_u.weight": [1, 2, 3]})
+    with pytest.raises(ValueError, match="'L_u.weight' needs 3 values, got 2"):
+        spec.pack({"dt": 1.0, "L_u.weight": [1, 2]})
+    with pytest.raises(ValueError, match="'dt' must be finite"):
+        spec.pack({"dt": float("nan"), "L_u.weight": [1, 2, 3]})
+
+
+def test_the_humanoid_problem_declares_its_parameters(models, task):
+    nlp = Problem(task, model=models["pinocchio"]).nlp(pseudo_static=False)
+    assert set(nlp.form.spec.names) == {
+        "dt", "contact.F0", "contact.kappa", "contact.mu", "contact.xdot_ref", "L_u.weight", "L_qd.weight",
+        "L_qdd.weight", "L_yH.weight", "foot.a01", "foot.a02", "foot.mu"}
+
+
+@pytest.mark.solve
+def test_new_values_rebuild_nothing_and_equal_a_fresh_build(models, task):
+    problem = Problem(task, model=models["pinocchio"])
+    problem.solve()
+    built = dict(problem_module._CACHE)
+    solvers = {k: dict(v.solvers) for k, v in built.items()}
+    w = Weights(u=(0.2, 0.05, 0.05, 0.01, 0.01), qd=20.0, qdd=200.0, hand=300.0)
+    kappa = ContactModel(kappa=3e4)
+    again = problem.solve(weights=w, contact=kappa, T=4.5)
+    assert again.success, again.summary()
+    assert problem_module._CACHE == built and {k: v.solvers for k, v in built.items()} == solvers
+    assert again.definition.contact == kappa and again.options["T"] == 4.5
+    assert again.definition.weights["L_yH"] == 300.0
+
+    problem_module._CACHE.clear()  # a fresh build, from the task with these values as its own
+    fresh = Problem(task.with_options(weights=w, contact=kappa, T=4.5), model=models["pinocchio"]).solve()
+    assert fresh.iterations == again.iterations
+    np.testing.assert_allclose(fresh.q, again.q, atol=1e-10)
+    assert fresh.costs == pytest.approx(again.costs, rel=1e-10)
+
+
+@pytest.mark.solve
+def test_a_solution_restarts_the_solve(models, task):
+    problem = Problem(task, model=models["pinocchio"])
+    first = problem.solve()
+    again = problem.solve(initial_guess=first, pseudo_static=False)
+    assert again.success and again.iterations < first.iterations / 2
+    with pytest.raises(ValueError, match="initial_guess has 20 intervals, the problem 10"):
+        Problem(task.with_options(N=10), model=models["pinocchio"]).solve(initial_guess=first)
+
+
+def test_structure_changes_need_a_new_problem(models, task):
+    problem = Problem(task, model=models["pinocchio"])
+    with pytest.raises(ValueError, match="another structure"):
+        problem.solve(task=task.with_options(contacts=("hand",)))
+    with pytest.raises(ValueError, match="has no cost term"):
+        problem.solve(weights={"L_jerk": 1.0})
+
+
+@pytest.mark.solve
+def test_kappa_sweep_searches_its_postures_with_the_swept_kappa(models, task):
+    rows = studies.contact_sweep(task, models["closed_form"], "kappa", [2e4, 5e4])
+    for row in rows:
+        contact = ContactModel(kappa=row["value"])
+        q, _ = postures.nearest_feasible(models["closed_form"], postures.nominal("supine"), ("hip", "hand"), contact)
+        np.testing.assert_allclose(row["goal"], q, atol=1e-12)
+        np.testing.assert_allclose(row["result"].q[-1], q, atol=1e-7)
+        assert row["result"].definition.contact.kappa == row["value"]
+    # A softer ground sinks the resting body deeper: its posture turns further about the ankle.
+    assert abs(rows[0]["goal"][0] - rows[1]["goal"][0]) > math.radians(1e-3)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -21,11 +20,12 @@ import time
 from datetime import date
 from pathlib import Path
 
-import casadi as ca
-
 import robot
 from ocp import studies
 from ocp.humanoid import TASK_NAMES, humanoid_task
+
+sys.path.insert(0, os.path.dirname(__file__))
+from sections import BENCHMARKS, machine, write_section  # noqa: E402
 
 
 def cold_start(task: str) -> float:
@@ -41,22 +41,12 @@ def cold_start(task: str) -> float:
     return elapsed
 
 
-def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
-            f"Python {platform.python_version()}, casadi {ca.__version__} (Ipopt with MUMPS)")
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--N", type=int, default=100)
     parser.add_argument("--backend", default="pinocchio", choices=robot.BACKENDS)
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "BENCHMARKS.md")
+    parser.add_argument("--out", type=Path, default=BENCHMARKS)
     args = parser.parse_args()
 
     model = robot.humanoid(args.backend)
@@ -94,7 +84,7 @@ def main() -> int:
     cold = cold_start("supine_to_standing")
 
     lines = [
-        "# Benchmarks",
+        "## Tables 5.4 and 5.5: formulations",
         "",
         f"Produced by `python benchmarks/formulations.py --repeats {args.repeats} --N {args.N}` on {date.today()}.",
         f"Machine: {machine()}.",
@@ -119,8 +109,8 @@ def main() -> int:
               f" --backend pinocchio`, import, build, compile, both stages, saving): {cold:.1f} s.", ""]
     text = "\n".join(lines)
     print(text)
-    args.out.write_text(text)
-    print(f"wrote {args.out}")
+    write_section("formulations", text, args.out)
+    print(f"wrote its section of {args.out}")
     return 0
 
 

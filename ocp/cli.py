@@ -95,7 +95,7 @@ def _solve(args: argparse.Namespace) -> int:
     if args.figures:
         print(f"wrote {', '.join(p.name for p in figures)} into {out}")
     if not result.success:
-        print(f"getup solve: {args.task} did not converge: {result.status}", file=sys.stderr)
+        print(f"getup solve: {args.task} did not converge: {result.failure}", file=sys.stderr)
         return DID_NOT_CONVERGE
     return 0
 

@@ -50,9 +50,14 @@ def _moving_points(model: Model) -> tuple[int, ...]:
                  if any(np.any(np.abs(np.array(model.point_jacobian(q, k))) > 1e-12) for q in qs))
 
 
-def contact_points(model: Model, task: Task, inactive: str) -> ContactPoints:
+def check_policy(inactive: str) -> str:
     if inactive not in INACTIVE_POLICIES:
         raise ValueError(f"unknown inactive-contact policy {inactive!r}; choose one of {', '.join(INACTIVE_POLICIES)}")
+    return inactive
+
+
+def contact_points(model: Model, task: Task, inactive: str) -> ContactPoints:
+    check_policy(inactive)
     active = tuple(model.point_index(name) for name in task.contacts)
     others = tuple(k for k in _moving_points(model) if k not in active)
     force_points = tuple(sorted(active + others)) if inactive == "all" else active

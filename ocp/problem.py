@@ -20,7 +20,8 @@ import numpy as np
 import robot
 from ocp.assembly import BlockNLP, Layout, Stage
 from ocp.codegen import compile_functions
-from ocp.formulation import Formulation, check_task, joint_bounds
+from ocp.contacts import formulation as contact_formulation
+from ocp.formulation import Formulation, check_policy, check_task, joint_bounds
 from ocp.result import Phase, Result, versions
 from ocp.tasks import Task
 from ocp.transcriptions import transcription as make_transcription
@@ -158,12 +159,8 @@ class Problem:
         self.model = model or robot.humanoid(backend)
         self.task = task
         self.scheme = make_transcription(transcription)
-        from ocp.contacts import formulation
-        from ocp.formulation import INACTIVE_POLICIES
-
-        formulation(contacts)
-        if inactive not in INACTIVE_POLICIES:
-            raise ValueError(f"unknown inactive-contact policy {inactive!r}; choose one of {', '.join(INACTIVE_POLICIES)}")
+        contact_formulation(contacts)  # names an unknown one before anything is built
+        check_policy(inactive)
         check_task(self.model, task)
         self.contacts, self.inactive, self.compiled, self.parallel = contacts, inactive, compiled, parallel
         self.ipopt = check_ipopt(ipopt or {})
@@ -234,7 +231,7 @@ class Problem:
         lower, upper = joint_bounds(self.model, task)
         options = {"transcription": self.scheme.name, "contacts": self.contacts, "inactive": self.inactive,
                    "pseudo_static": pseudo_static, "warm_start": warm_start, "N": task.N, "T": task.T,
-                   "ipopt": dict(self.ipopt), "compiled": self.compiled}
+                   "ipopt": {**IPOPT_DEFAULTS, **self.ipopt}, "compiled": self.compiled}
 
         phases, x, duals, nlp, sol = [], None, None, None, None
         kinds = [("pseudo_static", True), ("dynamic", False)] if pseudo_static else [("dynamic", False)]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from dataclasses import asdict, dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
@@ -101,6 +102,16 @@ class Result:
         return self.phases[-1].status if self.phases else "not solved"
 
     @property
+    def failure(self) -> str:
+        """Why the Result is not a success ("" when it is): Ipopt's status, or the validation's notes."""
+        if self.success:
+            return ""
+        if not self.phases or not all(p.success for p in self.phases):
+            return self.status
+        notes = self.validation.get("notes") or ["not validated"]
+        return "validation failed: " + "; ".join(notes)
+
+    @property
     def iterations(self) -> int:
         return sum(p.iterations for p in self.phases)
 
@@ -186,7 +197,7 @@ class Result:
                 if missing:
                     raise ValueError(f"corrupt Result: {arrays_path} has no array(s) {missing}")
                 arrays = {k: data[k] for k in cls.ARRAYS}
-        except (OSError, EOFError, ValueError, KeyError) as err:
+        except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as err:
             if str(err).startswith("corrupt Result"):
                 raise
             raise ValueError(f"corrupt Result: cannot read {arrays_path} ({err})") from None

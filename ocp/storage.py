@@ -153,13 +153,9 @@ def _check_target(directory) -> Path:
     return target
 
 
-def _lock_path(target: Path) -> Path:
-    return target.with_name(f".{target.name}.lock")
-
-
 def _lock(target: Path, shown) -> tuple[int, Path]:
     """An exclusive flock on ``.<name>.lock`` beside the target, or an OutputError naming its holder."""
-    path = _lock_path(target)
+    path = target.with_name(f".{target.name}.lock")
     while True:
         try:
             fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
@@ -275,7 +271,8 @@ def _swap(stage: Path, target: Path) -> None:
             except OSError:
                 os.rename(aside, target)
                 raise
-            os.rename(aside, stage)
+            with contextlib.suppress(OSError):  # the new folder is in place: the old one may stay aside
+                os.rename(aside, stage)
         _fsync_dir(target.parent)
     except OSError as err:
         raise OutputError.from_oserror(target, err) from err

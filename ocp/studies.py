@@ -140,8 +140,8 @@ def single_cost_terms(task, model, factor: float = 1e-3) -> dict:
     problem = Problem(task, model=model)
     scaled = {name: tuple(factor * x for x in w) if isinstance(w, tuple) else factor * w
               for name, w in task.weights.items()}
-    return {WEIGHT_KEYS.get(kept, kept): problem.solve(weights={**scaled, kept: task.weights[kept]}, pseudo_static=False)
-            for kept in task.weights}
+    return {WEIGHT_KEYS.get(kept, kept): problem.solve(weights={**scaled, kept: w}, pseudo_static=False)
+            for kept, w in task.weights.items()}
 
 
 __all__ = ["COLUMNS", "THESIS_51", "THESIS_52", "THESIS_54", "THESIS_55", "THESIS_54_COST", "cell",

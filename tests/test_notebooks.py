@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.solve  # the notebooks solve tasks
+
 RUNNER = Path(__file__).resolve().parents[1] / "notebooks" / "run.py"
 spec = importlib.util.spec_from_file_location("notebook_runner", RUNNER)
 runner = importlib.util.module_from_spec(spec)

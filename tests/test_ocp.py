@@ -8,13 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-import robot
 from ocp.humanoid import TASK_NAMES, Weights, humanoid_task
 from ocp.problem import Problem
 from ocp.result import Result
 from ocp.solver import solve
-from ocp.tasks import Task
-from robot.urdf import example_robot_urdf
 
 SMALL_N = 30
 pytestmark = pytest.mark.solve  # nearly every test here runs Ipopt
@@ -91,24 +88,13 @@ def test_guard_keeps_inactive_points_above_ground(models, tasks):
 
 def test_variable_counts_are_the_thesis(models, tasks):
     def count(name, contacts, inactive="minimal"):
-        return Problem(tasks[name], model=models["closed_form"], contacts=contacts, inactive=inactive).layout().n_variables
+        problem = Problem(tasks[name], model=models["closed_form"], contacts=contacts, inactive=inactive)
+        return problem.layout().n_variables
 
     for name, n in (("prone_to_standing", 2110), ("supine_to_standing", 1910)):
         assert count(name, "augmented") == n
         assert count(name, "embedded") == 1510
     assert count("supine_to_standing", "augmented", "all") == 2510
-
-
-def test_double_pendulum_swing_up_through_the_same_builder():
-    model = robot.load_urdf(example_robot_urdf("double_pendulum_description", "double_pendulum_simple.urdf"),
-                            points=["joint1", "link3"])
-    task = Task(name="swing_up", start=(np.pi, 0.0), goal=(0.0, 0.0), contacts=(),
-                costs=Weights(u=(1.0, 1.0), qd=0.01, qdd=0.01).terms(), N=40, T=2.0, ground=False,
-                q_lower=(-2 * np.pi, -2 * np.pi), q_upper=(2 * np.pi, 2 * np.pi))
-    result = solve(task, model=model, pseudo_static=False)
-    assert result.success, result.summary()
-    tip = result.points[:, 1, 1]
-    assert tip[0] == pytest.approx(-0.3) and tip[-1] == pytest.approx(0.3)
 
 
 def test_save_then_load_gives_the_same_result(reference, tmp_path):

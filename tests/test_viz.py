@@ -19,6 +19,8 @@ from ocp.solver import solve  # noqa: E402
 from viz import figures, write_outputs  # noqa: E402
 from viz.animation import export_html  # noqa: E402
 
+pytestmark = pytest.mark.solve  # every test draws a solved Result
+
 
 @pytest.fixture(scope="module")
 def result(models):

@@ -13,7 +13,7 @@ from pathlib import Path
 def failure_mark(result) -> str:
     """``"FAILED (<Ipopt status>)"`` for a Result that did not succeed, else ``""``: figures and
     the animation of a failed solve must not pass for a result."""
-    return "" if result.success else f"FAILED ({result.status})"
+    return "" if result.success else f"FAILED ({result.failure})"
 
 
 def write_outputs(result, directory: str | Path) -> list[Path]:

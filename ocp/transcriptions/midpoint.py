@@ -38,7 +38,7 @@ class Midpoint:
         return t_nodes if grid == NODES else (t_nodes[1:] + t_nodes[:-1]) / 2
 
     def stages(self, form, layout: Layout) -> list[Stage]:
-        model, N, nq = form.model, layout.sizes["q"][0] - 1, form.model.nq
+        N, nq = layout.sizes["q"][0] - 1, form.model.nq
         dt = form.params["dt"]
         index = layout.unpack(np.arange(layout.n_variables))
 
@@ -60,7 +60,8 @@ class Midpoint:
         interval = Stage(
             name="interval", z=ca.vertcat(q0, q1, v0, v1, u, *[ca.vec(v) for v in variables.values()]),
             p=form.p, d=s, g=g, c=sum(costs.values()) if costs else ca.SX(0),
-            index=np.hstack([index["q"][:-1], index["q"][1:], index["v"][:-1], index["v"][1:], index["u"], *var_index]).T,
+            index=np.hstack([index["q"][:-1], index["q"][1:], index["v"][:-1], index["v"][1:], index["u"],
+                             *var_index]).T,
             data=((np.arange(N) + 0.5) / N)[None, :],
             lbg=lbg[:, None].repeat(N, axis=1), ubg=ubg[:, None].repeat(N, axis=1), outputs=outputs, grid=INTERVALS,
         )

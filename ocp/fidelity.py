@@ -1,0 +1,278 @@
+"""Does the model really produce the planned motion? Re-integrate a Result with CVODES.
+
+The transcription makes the equations of motion hold at one point per interval (the midpoint
+rule's midpoint) and ties the nodes by a quadrature; between those points nothing forces the
+plan to be a motion of the robot. :func:`check` takes each interval's start state (q_i, v_i)
+and the planned torques, integrates the model's forward dynamics with the task's smooth contact
+law over [t_i, t_i+1] with casadi's CVODES (adaptive BDF, for the stiff contacts), and reports
+how far from (q_i+1, v_i+1) it lands; then it runs the whole horizon open loop from (q_0, v_0)
+and reports when and by how much the motion leaves the plan.
+
+The ODE, in the state x = [q; v] on a unit interval s in [0, 1] (t = t_i + s dt)::
+
+    dx/ds = dt [v; forward_dynamics(q, v, u(s) + contact_torques(q, F(q, v)))]
+
+with F the task's :class:`robot.contact.ContactModel` on the points that carry forces in the
+NLP (the task's active contacts; every moving point for ``inactive="all"``) and zero forces
+elsewhere; always the full dynamics (a pseudo-static first phase only starts the dynamic one).
+u(s) is the transcription's own control on the interval, read with ``Result.sample``: it must
+be affine in time on each interval (the midpoint rule's constant torques are).
+
+One integrator (for a model, its force points and the tolerances) serves every interval and
+every N: the torques, the contact parameters and dt are its parameters ``p``; it is mapped over
+the N intervals in one call.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+import robot
+from ocp.formulation import contact_points
+from robot.contact import ContactModel
+
+DRIFT_THRESHOLD = 0.1  # rad: the open loop has left the plan when an angle is this far from it
+SUBSAMPLES = 4  # open-loop states compared with the plan per interval (for the drift time)
+MAX_NUM_STEPS = 200_000  # CVODES steps per interval before it gives up
+_CONTROL_AT = (0.25, 0.75)  # where inside an interval the control is sampled (fractions of dt)
+
+_INTEGRATORS: dict[tuple, "_Simulator"] = {}
+
+
+class _Simulator:
+    """The unit-interval integrator of one model and force-point set, and its maps by N."""
+
+    def __init__(self, model, force_points: tuple[int, ...], rtol: float, atol: float, max_num_steps: int):
+        nq, nc = model.nq, len(ContactModel.names())
+        self.model, self.force_points, self.nq = model, force_points, nq  # keeps the model (and its id) alive
+        x, s = ca.SX.sym("x", 2 * nq), ca.SX.sym("s")
+        p = ca.SX.sym("p", 2 * nq + nc + 1)  # [u(0); u(1); contact parameters; dt]
+        q, v = x[:nq], x[nq:]
+        u0, u1, dt = p[:nq], p[nq:2 * nq], p[-1]
+        contact = ContactModel.symbolic(dict(zip(ContactModel.names(), ca.vertsplit(p[2 * nq:2 * nq + nc]))))
+        positions, velocities = model.points(q), model.point_velocities(q, v)
+        forces = ca.SX.zeros(2, model.n_points)
+        for k in force_points:
+            forces[:, k] = contact.forces(positions[1, k], velocities[0, k])
+        tau = u0 + s * (u1 - u0) + model.contact_torques(q, forces)
+        rhs = ca.vertcat(v, model.forward_dynamics(q, v, tau))
+        self.ode = ca.Function("fidelity_ode", [s, x, p], [dt * rhs], ["s", "x", "p"], ["ode"])
+        grid = [k / SUBSAMPLES for k in range(1, SUBSAMPLES + 1)]
+        options = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
+                   "disable_internal_warnings": True}
+        self.integrator = ca.integrator("fidelity", "cvodes", {"t": s, "x": x, "p": p, "ode": self.ode(s, x, p)},
+                                        0.0, grid, options)
+        self.maps: dict[int, ca.Function] = {}
+
+    def mapped(self, N: int) -> ca.Function:
+        if N not in self.maps:
+            self.maps[N] = self.integrator.map(N)
+        return self.maps[N]
+
+    def run(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """One interval: the states (2 nq, SUBSAMPLES) at s = 1/SUBSAMPLES ... 1."""
+        return np.array(self.integrator(x0=x0, p=p)["xf"])
+
+
+def simulator(model, force_points, rtol: float = 1e-8, atol: float = 1e-10,
+              max_num_steps: int = MAX_NUM_STEPS) -> _Simulator:
+    """The cached integrator of ``model`` with contact forces on ``force_points`` (indices)."""
+    key = (id(model), tuple(force_points), float(rtol), float(atol), int(max_num_steps))
+    if key not in _INTEGRATORS:
+        _INTEGRATORS[key] = _Simulator(model, tuple(force_points), rtol, atol, max_num_steps)
+    return _INTEGRATORS[key]
+
+
+def result_model(result, model=None):
+    """The model a Result was solved with: ``model`` if given (checked), else the humanoid."""
+    nq = result.q.shape[1]
+    if model is None:
+        if result.model.get("name", "humanoid") != "humanoid" or result.backend not in robot.BACKENDS:
+            raise ValueError(f"the Result of {result.task!r} is of robot {result.model.get('name')!r} "
+                             f"(backend {result.backend!r}): pass its robot.Model as model=")
+        model = robot.humanoid(result.backend)
+        urdf = result.model.get("urdf")
+        if urdf and model.urdf and urdf != model.urdf:
+            raise ValueError(f"the Result of {result.task!r} was solved for another humanoid than "
+                             f"robot.humanoid({result.backend!r}) (its URDF differs): pass its model=")
+    if model.nq != nq:
+        raise ValueError(f"model {model.name!r} has {model.nq} joints, the Result {nq}")
+    return model
+
+
+def _controls(result) -> np.ndarray:
+    """(N, 2 nq): each interval's control at its start and end, u(s) = u0 + s (u1 - u0), read
+    with the transcription's own interpolation (``Result.sample``)."""
+    t, N = result.t, len(result.t) - 1
+    dt = np.diff(t)
+    a, b = _CONTROL_AT
+    ua = result.sample(t[:-1] + a * dt, names=("u",))["u"]
+    ub = result.sample(t[:-1] + b * dt, names=("u",))["u"]
+    slope = (ub - ua) / (b - a)  # per unit of s
+    u0, u1 = ua - a * slope, ua + (1 - a) * slope
+    for frac in (0.1, 0.5, 0.9):  # the control must be affine in time inside each interval
+        got = result.sample(t[:-1] + frac * dt, names=("u",))["u"]
+        expected = u0 + frac * (u1 - u0)
+        if not np.allclose(got, expected, rtol=1e-9, atol=1e-9 * (1 + np.abs(expected).max(initial=0))):
+            i = int(np.argmax(np.abs(got - expected).max(axis=1)))
+            raise ValueError(f"the {result.transcription.name} transcription's torques are not affine in time on "
+                             f"interval {i}: fidelity.check cannot integrate them")
+    assert u0.shape == (N, result.q.shape[1])
+    return np.hstack([u0, u1])
+
+
+def _percentile(values: np.ndarray, pct: float) -> float:
+    # "higher": an actual value (no interpolation between inf and a number)
+    return float(np.percentile(values, pct, method="higher")) if values.size else math.nan
+
+
+def _reason(err: Exception) -> str:
+    text = str(err).strip().splitlines()
+    last = text[-1] if text else type(err).__name__
+    return last.split(": ", 1)[-1] if "cvodes_interface" in last else last
+
+
+def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_threshold: float = DRIFT_THRESHOLD,
+          max_num_steps: int = MAX_NUM_STEPS) -> dict:
+    """Re-integrate every interval of ``result`` and the whole horizon open loop.
+
+    Parameters
+    ----------
+    result
+        A :class:`ocp.result.Result` with its ``definition`` (the Task solved).
+    model
+        The robot.Model it was solved with; rebuilt with ``robot.humanoid(result.backend)`` for
+        the humanoid when None (any other robot must be given).
+    rtol, atol
+        CVODES relative and absolute tolerances (on the states, rad and rad/s).
+    drift_threshold
+        rad: the open loop has drifted when an angle is this far from the plan.
+    max_num_steps
+        CVODES steps allowed per interval; an interval it cannot finish reports inf.
+
+    Returns
+    -------
+    dict of plain Python values (JSON-ready; inf and nan where an integration failed):
+
+    - ``angle_errors``, ``velocity_errors`` (N lists): max_j |q_end - q_i+1| (rad) and
+      max_j |v_end - v_i+1| (rad/s) after integrating interval i from (q_i, v_i);
+    - ``max_angle_error``, ``p90_angle_error``, ``max_velocity_error``, ``p90_velocity_error``
+      (90th percentiles are the smallest error at least 90 % of the intervals do not exceed);
+    - ``worst_interval``: {index, time (s, its start), angle_error, velocity_error, joint}, the
+      interval of the largest angle error;
+    - ``failures``: [{interval, reason}] for intervals CVODES could not integrate;
+    - ``open_loop_q`` ((N+1) x nq list): the motion from (q_0, v_0) with the planned torques, at
+      the nodes (nan after a failure); ``open_loop_final_angle_error`` (rad) at t = T;
+      ``open_loop_max_angle_error`` (rad); ``drift_time`` (s): first time an angle is more than
+      ``drift_threshold`` from the plan (checked ``SUBSAMPLES`` times per interval, against
+      the plan sampled by its transcription), the start of the interval where the open loop
+      failed if it failed first, or None; ``open_loop_failure``: None or {interval, reason};
+    - ``settings``: tolerances, threshold, the points carrying forces; ``wall_time`` (s).
+    """
+    t_start = time.perf_counter()
+    task = result.definition
+    if task is None:
+        raise ValueError(f"the Result of {result.task!r} has no task definition (schema 1): it cannot be checked")
+    model = result_model(result, model)
+    inactive = result.options.get("inactive", "minimal")
+    force_points = contact_points(model, task, inactive).force_points
+    sim = simulator(model, force_points, rtol, atol, max_num_steps)
+    t, q, v = np.asarray(result.t, float), np.asarray(result.q, float), np.asarray(result.v, float)
+    N, nq = q.shape[0] - 1, q.shape[1]
+    dt = np.diff(t)
+    contact = np.array([task.contact.values()[k] for k in ContactModel.names()])
+    p = np.hstack([_controls(result), np.tile(contact, (N, 1)), dt[:, None]])  # (N, np)
+    x0 = np.hstack([q[:-1], v[:-1]])
+
+    # Every interval from the plan's start state: one mapped call, else one by one.
+    ends = np.full((N, 2 * nq), np.nan)
+    failures = []
+    try:
+        out = np.array(sim.mapped(N)(x0=x0.T, p=p.T)["xf"])  # (2 nq, N SUBSAMPLES)
+        ends[:] = out[:, SUBSAMPLES - 1::SUBSAMPLES].T
+    except RuntimeError:
+        for i in range(N):
+            try:
+                ends[i] = sim.run(x0[i], p[i])[:, -1]
+            except RuntimeError as err:
+                failures.append({"interval": i, "reason": _reason(err)})
+    with np.errstate(invalid="ignore"):
+        angle = np.abs(ends[:, :nq] - q[1:]).max(axis=1)
+        velocity = np.abs(ends[:, nq:] - v[1:]).max(axis=1)
+    bad = ~np.isfinite(angle) | ~np.isfinite(velocity)
+    for i in np.flatnonzero(bad):
+        if not any(f["interval"] == i for f in failures):
+            failures.append({"interval": int(i), "reason": "the integration gave a non-finite state"})
+    angle[bad], velocity[bad] = np.inf, np.inf
+    failures.sort(key=lambda f: f["interval"])
+    worst = int(np.argmax(angle))
+    joint = int(np.argmax(np.abs(ends[worst, :nq] - q[worst + 1]))) if np.isfinite(angle[worst]) else None
+
+    # The whole horizon open loop from (q_0, v_0).
+    loop = np.full((N * SUBSAMPLES + 1, 2 * nq), np.nan)
+    loop[0] = np.hstack([q[0], v[0]])
+    failure = None
+    for i in range(N):
+        try:
+            states = sim.run(loop[i * SUBSAMPLES], p[i])
+        except RuntimeError as err:
+            failure = {"interval": i, "reason": _reason(err)}
+            break
+        loop[i * SUBSAMPLES + 1:(i + 1) * SUBSAMPLES + 1] = states.T
+        if not np.all(np.isfinite(states)):
+            failure = {"interval": i, "reason": "the integration gave a non-finite state"}
+            break
+    fine_t = np.concatenate([(t[:-1, None] + dt[:, None] * (np.arange(SUBSAMPLES) / SUBSAMPLES)).ravel(), t[-1:]])
+    plan = result.sample(np.clip(fine_t, t[0], t[-1]), names=("q",))["q"]
+    deviation = np.abs(loop[:, :nq] - plan).max(axis=1)  # nan after a failure
+    with np.errstate(invalid="ignore"):
+        over = np.flatnonzero(deviation > drift_threshold)
+    drift = float(fine_t[over[0]]) if over.size else None
+    if failure is not None and (drift is None or drift > t[failure["interval"]]):
+        drift = float(t[failure["interval"]])
+    final = float(deviation[-1]) if failure is None else math.inf
+    reached = deviation[np.isfinite(deviation)]
+    nodes = loop[::SUBSAMPLES, :nq]
+
+    return {
+        "max_angle_error": float(angle.max(initial=0.0)),
+        "p90_angle_error": _percentile(angle, 90),
+        "max_velocity_error": float(velocity.max(initial=0.0)),
+        "p90_velocity_error": _percentile(velocity, 90),
+        "worst_interval": {"index": worst, "time": float(t[worst]), "angle_error": float(angle[worst]),
+                           "velocity_error": float(velocity[worst]), "joint": joint},
+        "angle_errors": [float(e) for e in angle],
+        "velocity_errors": [float(e) for e in velocity],
+        "failures": failures,
+        "open_loop_q": [[float(x) for x in row] for row in nodes],
+        "open_loop_final_angle_error": final,
+        "open_loop_max_angle_error": float(reached.max()) if failure is None else math.inf,
+        "drift_time": drift,
+        "open_loop_failure": failure,
+        "settings": {"integrator": "cvodes", "rtol": float(rtol), "atol": float(atol),
+                     "max_num_steps": int(max_num_steps), "drift_threshold": float(drift_threshold),
+                     "subsamples": SUBSAMPLES, "force_points": [model.point_names[k] for k in force_points],
+                     "backend": model.backend},
+        "wall_time": time.perf_counter() - t_start,
+    }
+
+
+def summary(report: dict) -> str:
+    """One line: the largest and 90th-percentile errors, the worst interval and the drift."""
+    w = report["worst_interval"]
+    drift = report["drift_time"]
+    text = (f"interval errors: angle max {1000 * report['max_angle_error']:.3g} mrad (p90 "
+            f"{1000 * report['p90_angle_error']:.3g}), velocity max {report['max_velocity_error']:.3g} rad/s (p90 "
+            f"{report['p90_velocity_error']:.3g}); worst interval {w['index']} at {w['time']:.2f} s; open loop: "
+            f"{'stays within ' + format(report['settings']['drift_threshold'], 'g') + ' rad' if drift is None else f'drifts at {drift:.2f} s'}"
+            f", final error {report['open_loop_final_angle_error']:.3g} rad")
+    if report["failures"]:
+        text += f"; {len(report['failures'])} interval(s) failed ({report['failures'][0]['reason']})"
+    return text
+
+
+__all__ = ["DRIFT_THRESHOLD", "check", "result_model", "simulator", "summary"]

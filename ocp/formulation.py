@@ -162,8 +162,12 @@ class Formulation:
         """At a point with inputs: the dynamics residual, contact constraints, costs and
         constraints of the task's input terms, and what the Result reports (forces, reaction).
 
-        Returns a dict with ``dynamics`` (nq), ``constraints`` [(name, g, lower, upper)],
-        ``costs`` {name: integrand}, ``modelled`` and ``forces`` (2 x n_forces), ``reaction`` (2).
+        With ``a`` None (an explicit scheme) the accelerations are those of the forward dynamics
+        and there is no residual.
+
+        Returns a dict with ``dynamics`` (nq residual, or empty), ``a`` (nq), ``constraints``
+        [(name, g, lower, upper)], ``costs`` {name: integrand}, ``modelled`` and ``forces``
+        (2 x n_forces), ``reaction`` (2).
         """
         model, pts = self.model, self.points
         c = self.contact_model
@@ -175,7 +179,13 @@ class Formulation:
         for j, k in enumerate(pts.force_points):
             f_all[:, k] = forces[:, j]
         tau_contact = model.contact_torques(q, f_all)
-        if self.pseudo_static:  # Table 5.3: G = Q, no inertial terms
+        if a is None:  # explicit schemes: the accelerations the forward dynamics give
+            if self.pseudo_static:
+                raise ValueError("the forward dynamics have no pseudo-static form; solve that phase with an "
+                                 "implicit scheme")
+            a = model.forward_dynamics(q, v, u + tau_contact)
+            dynamics = ca.SX(0, 1)
+        elif self.pseudo_static:  # Table 5.3: G = Q, no inertial terms
             dynamics = model.gravity(q) - u - tau_contact
         else:
             dynamics = model.inverse_dynamics(q, v, a) - u - tau_contact
@@ -187,4 +197,4 @@ class Formulation:
                 constraints.append((t.name, g, *t.bounds(g.numel())))
         costs = {t.name: t.integrand(at, self.term_parameters(t)) for t in self.task.costs if t.needs_inputs}
         return {"dynamics": dynamics, "constraints": constraints, "costs": costs, "modelled": modelled,
-                "forces": forces, "reaction": at.base_reaction}
+                "forces": forces, "reaction": at.base_reaction, "a": a}

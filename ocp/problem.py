@@ -171,17 +171,24 @@ class Problem:
         form = Formulation(self.model, self.task, self.contacts, self.inactive, False, self.scheme.parameters)
         return self.scheme.layout(self.model.nq, self.task.N, form.contact.variables(form.points.n_forces))
 
+    def scheme_of(self, pseudo_static: bool):
+        """The scheme of a phase: a scheme without a pseudo-static form names the one that solves
+        that phase for it (``pseudo_static_scheme``)."""
+        if pseudo_static and getattr(self.scheme, "pseudo_static_scheme", None):
+            return make_transcription(self.scheme.pseudo_static_scheme)
+        return self.scheme
+
     def _key(self, pseudo_static: bool) -> tuple:
-        return (id(self.model), structure(self.task), self.scheme.name, self.contacts, self.inactive, pseudo_static,
-                self.compiled, self.parallel)
+        return (id(self.model), structure(self.task), self.scheme_of(pseudo_static).name, self.contacts,
+                self.inactive, pseudo_static, self.compiled, self.parallel)
 
     def nlp(self, pseudo_static: bool) -> NLP:
         """The built NLP of one phase, from the process-wide cache when its structure was built."""
         key = self._key(pseudo_static)
         if key not in _CACHE:
             _MODELS[id(self.model)] = self.model
-            _CACHE[key] = _build(self.model, self.task, self.scheme, self.contacts, self.inactive, pseudo_static,
-                                 self.compiled, self.parallel, log=print if self.verbose else None)
+            _CACHE[key] = _build(self.model, self.task, self.scheme_of(pseudo_static), self.contacts, self.inactive,
+                                 pseudo_static, self.compiled, self.parallel, log=print if self.verbose else None)
         return _CACHE[key]
 
     def with_values(self, weights=None, contact: ContactModel | None = None, foot=None, start=None, goal=None,
@@ -228,12 +235,14 @@ class Problem:
         check_task(self.model, task)
         if initial_guess is not None and not isinstance(initial_guess, Result):
             raise ValueError(f"initial_guess must be a Result or None, got {type(initial_guess).__name__}")
+        if initial_guess is not None and initial_guess.q.shape[0] != task.N + 1:
+            raise ValueError(f"initial_guess has {initial_guess.q.shape[0] - 1} intervals, the problem {task.N}")
         lower, upper = joint_bounds(self.model, task)
         options = {"transcription": self.scheme.name, "contacts": self.contacts, "inactive": self.inactive,
                    "pseudo_static": pseudo_static, "warm_start": warm_start, "N": task.N, "T": task.T,
                    "ipopt": {**IPOPT_DEFAULTS, **self.ipopt}, "compiled": self.compiled}
 
-        phases, x, duals, nlp, sol = [], None, None, None, None
+        phases, x, duals, nlp, sol, previous = [], None, None, None, None, None
         kinds = [("pseudo_static", True), ("dynamic", False)] if pseudo_static else [("dynamic", False)]
         for name, static in kinds:
             t0 = time.perf_counter()
@@ -241,9 +250,15 @@ class Problem:
             nlp = self.nlp(static)
             ipopt = {**WARM_START, **self.ipopt} if duals is not None else self.ipopt
             solver = nlp.solver(_solver_options(self.verbose, ipopt), f"{task.name}_{name}")
-            p = nlp.form.spec.pack(nlp.form.parameter_values(task, self.scheme.parameter_values(task)))
-            lbx, ubx = self.scheme.bounds(nlp.layout, lower, upper, task.start, task.goal)
-            x0 = self._guess(nlp, task, p, initial_guess) if x is None else x
+            scheme = nlp.scheme
+            p = nlp.form.spec.pack(nlp.form.parameter_values(task, scheme.parameter_values(task)))
+            lbx, ubx = scheme.bounds(nlp.layout, lower, upper, task.start, task.goal)
+            if x is None:
+                x0 = self._guess(nlp, task, p, initial_guess.blocks() if initial_guess is not None else None)
+            elif previous.layout == nlp.layout:
+                x0 = x
+            else:  # the previous phase ran another scheme: carry over the blocks both have
+                x0 = self._guess(nlp, task, p, previous.layout.unpack(x))
             setup = time.perf_counter() - t0
             if self.verbose:
                 print(f"== {task.name}: {name.replace('_', '-')} stage, {nlp.layout.n_variables} variables, "
@@ -253,10 +268,10 @@ class Problem:
             sol = _run(solver, x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=nlp.block.lbg, ubg=nlp.block.ubg, **(duals or {}))
             wall_time = time.perf_counter() - t1
             stats = solver.stats()
-            x = np.array(sol["x"]).ravel()
+            x, previous = np.array(sol["x"]).ravel(), nlp
             if stats["return_status"] == "Invalid_Option":
                 raise ValueError(f"Ipopt rejected an option of {self.ipopt} (see its message above)")
-            if warm_start:
+            if warm_start and len(kinds) == 2 and self.scheme_of(True) is self.scheme:
                 duals = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
             phases.append(Phase(
                 name=name, status=stats["return_status"], success=bool(stats["success"]),
@@ -270,23 +285,31 @@ class Problem:
             ph.wall_time + ph.build_time for ph in phases)  # the readout, counted once
         return result
 
-    def _guess(self, nlp: NLP, task: Task, p: np.ndarray, initial: Result | None) -> np.ndarray:
-        lay = nlp.layout
-        if initial is not None:
-            if initial.q.shape != lay.sizes["q"]:
-                raise ValueError(f"initial_guess has {initial.q.shape[0] - 1} intervals, the problem {task.N}")
-            guess = {"q": initial.q, "v": initial.v, "u": initial.u}
-        else:
-            guess = self.scheme.initial_guess(lay, task.start, task.goal, task.T)
-        extra = [b.name for b in lay.blocks if b.name not in guess]
-        if extra:  # contact variables: the contact model's forces along the guess
-            if initial is not None:
-                modelled = initial.forces[:, list(nlp.form.points.force_points)]
+    def _guess(self, nlp: NLP, task: Task, p: np.ndarray, known: dict | None) -> np.ndarray:
+        """Initial guess: the scheme's own (Section 4.1.4), with the blocks of ``known`` (a
+        previous solution) that this layout has too; contact variables from the contact model
+        along the guess unless known."""
+        lay, scheme = nlp.layout, nlp.scheme
+        guess = scheme.initial_guess(lay, task.start, task.goal, task.T)
+        for name, value in (known or {}).items():
+            if name in lay.sizes:
+                if np.shape(value) != lay.sizes[name]:
+                    raise ValueError(f"initial guess: {name} has shape {np.shape(value)}, the problem "
+                                     f"{lay.sizes[name]} (another N?)")
+                guess[name] = np.asarray(value, dtype=float)
+        if hasattr(scheme, "complete_guess"):  # blocks the scheme derives from the others
+            guess = scheme.complete_guess(lay, guess, known or {})
+        missing = [b.name for b in lay.blocks if b.name not in guess]
+        if missing:  # contact variables: a known solution's forces, or the contact model's along the guess
+            shape = lay.sizes[missing[0]]
+            known_forces = (known or {}).get("forces")
+            if known_forces is not None and np.shape(known_forces)[0] == shape[0]:
+                forces = np.asarray(known_forces)[:, list(nlp.form.points.force_points)]
             else:
-                x = lay.pack({**guess, **{name: np.zeros(lay.sizes[name]) for name in extra}})
+                x = lay.pack({**guess, **{name: np.zeros(lay.sizes[name]) for name in missing}})
                 stage = next(s for s in nlp.stages if "modelled" in s.outputs)
-                modelled = np.array(nlp.modelled(x[stage.index], p, stage.data)).T.reshape(task.N, -1, 2)
-            guess.update(nlp.form.contact.initial_guess(modelled))
+                forces = np.array(nlp.modelled(x[stage.index], p, stage.data)).T
+            guess.update(nlp.form.contact.initial_guess(forces.reshape(shape)))
         return lay.pack(guess)
 
 

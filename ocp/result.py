@@ -138,6 +138,11 @@ class Result:
         values = {k: getattr(self, k) for k in names}
         return self.transcription.sample(values, {k: self._grid(k) for k in names}, self.t, t)
 
+    def blocks(self) -> dict[str, np.ndarray]:
+        """The NLP variable blocks this Result determines, by name, to start another solve from:
+        q, v, u and the contact forces of every point (``forces``)."""
+        return {"q": self.q, "v": self.v, "u": self.u, "forces": self.forces}
+
     def summary(self) -> str:
         phases = " + ".join(f"{p.name} {p.iterations} it {p.wall_time:.2f} s ({p.status})" for p in self.phases)
         total = sum(self.costs.values())

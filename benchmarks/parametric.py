@@ -53,7 +53,7 @@ def main() -> int:
     rows = []
     for k, w in enumerate(weights):
         t0 = time.perf_counter()
-        result = problem.solve(weights=w)
+        result = problem.solve(weights=w, fidelity=False)  # the re-integration is timed on its own below
         total = time.perf_counter() - t0
         ipopt = sum(p.wall_time for p in result.phases)
         rows.append((k, result, total, ipopt))
@@ -63,10 +63,17 @@ def main() -> int:
     same = []
     for k, result, _, _ in rows:  # fresh builds, each from its own task
         problem_module._CACHE.clear()
-        fresh = Problem(task.with_options(weights=weights[k]), model=model).solve()
+        fresh = Problem(task.with_options(weights=weights[k]), model=model).solve(fidelity=False)
         same.append(fresh.iterations == result.iterations and np.allclose(fresh.q, result.q, atol=1e-9))
         print(f"fresh build {k + 1}: {'equal' if same[-1] else 'DIFFERENT'}", flush=True)
 
+    from ocp import fidelity
+
+    checks = []
+    for _, result, _, _ in rows[:5]:
+        t0 = time.perf_counter()
+        fidelity.check(result, model)
+        checks.append(time.perf_counter() - t0)
     outside = [1000 * (total - ipopt) for _, _, total, ipopt in rows[1:]]
     first = rows[0]
     lines = [
@@ -86,6 +93,8 @@ def main() -> int:
         f"Converged: {sum(r[1].success for r in rows)} of {len(rows)}. Equal to a fresh build (same iterations, "
         f"q within 1e-9 rad): {sum(same)} of {len(same)}. The first solve's time outside Ipopt is building both "
         "phases' NLPs (symbolic derivatives, compiled derivatives loaded from the disk cache, two Ipopt instances).",
+        f"These solves ran with `fidelity=False`; the fidelity check (every interval re-integrated with CVODES, "
+        f"and the open-loop run) takes {1000 * statistics.median(checks):.0f} ms more (median of {len(checks)}).",
     ]
     text = "\n".join(lines)
     print(text)

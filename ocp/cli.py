@@ -72,8 +72,11 @@ def _solve(args: argparse.Namespace) -> int:
     from ocp.solver import solve
     from ocp.humanoid import TASK_NAMES
 
+    from ocp.transcriptions import transcription
+
     if args.task not in TASK_NAMES:
         raise ValueError(f"unknown task {args.task!r}; `getup tasks` lists them: {', '.join(TASK_NAMES)}")
+    transcription(args.transcription)  # an unknown scheme is named before the output folder is touched
     verbose = sys.stdout.isatty() if args.verbose is None else args.verbose
     out = args.out
     # --out is checked and locked before the solve, so that nothing is solved only to be lost;
@@ -82,7 +85,8 @@ def _solve(args: argparse.Namespace) -> int:
         result = solve(
             args.task, backend=args.backend, contacts=args.contacts, inactive=args.inactive,
             pseudo_static=args.pseudo_static, N=args.N, T=args.T, verbose=verbose,
-            warm_start=args.warm_start, compiled=not args.no_compile,
+            warm_start=args.warm_start, compiled=not args.no_compile, transcription=args.transcription,
+            refine=args.refine, max_intervals=args.max_intervals, fidelity=args.fidelity,
         )
         with _named_as(stage, out):
             result.save(stage)  # a failed solve is written too: its figures and page say FAILED
@@ -148,6 +152,19 @@ def _identity(path) -> tuple[int, int] | None:
     return st.st_dev, st.st_ino
 
 
+def _check(args: argparse.Namespace) -> int:
+    from ocp import fidelity
+    from ocp.result import Result
+
+    result = Result.load(args.result)
+    report = fidelity.check(result)
+    print(f"{result.task}: {fidelity.summary(report)}")
+    if args.tol is not None and not report["max_angle_error"] <= args.tol:
+        print(f"getup check: an interval's angle error is above {args.tol:g} rad", file=sys.stderr)
+        return DID_NOT_CONVERGE
+    return 0
+
+
 def _show(args: argparse.Namespace) -> int:
     import time
 
@@ -190,6 +207,13 @@ def main(argv: list[str] | None = None) -> int:
     solve.add_argument("--N", type=_positive_int, default=None, help="collocation intervals (default 100)")
     solve.add_argument("--T", type=_positive_float, default=None, help="horizon in seconds (default 5)")
     solve.add_argument("--no-compile", action="store_true", help="evaluate derivatives in casadi's VM instead of compiled C")
+    solve.add_argument("--transcription", default="midpoint",
+                       help="the scheme: midpoint (default), multiple_shooting, hermite_simpson")
+    solve.add_argument("--refine", type=_positive_float, default=None, metavar="TOL",
+                       help="refine the grid until every interval re-integrates within TOL rad")
+    solve.add_argument("--max-intervals", type=_positive_int, default=1000, help="most intervals refinement may use")
+    solve.add_argument("--no-fidelity", dest="fidelity", action="store_false",
+                       help="skip re-integrating the intervals with CVODES")
     verbosity = solve.add_mutually_exclusive_group()
     verbosity.add_argument("--verbose", dest="verbose", action="store_true", default=None, help="print Ipopt's iterations")
     verbosity.add_argument("--quiet", dest="verbose", action="store_false", help="print only the summary")
@@ -203,6 +227,11 @@ def main(argv: list[str] | None = None) -> int:
     plot.add_argument("result", type=_folder, help="folder written by `getup solve`")
     plot.add_argument("--out", type=_folder, default=None, help="output folder (default: the Result's)")
     plot.set_defaults(run=_plot)
+
+    check = sub.add_parser("check", help="re-integrate a saved Result's intervals and print how far the dynamics drift")
+    check.add_argument("result", type=_folder, help="folder written by `getup solve`")
+    check.add_argument("--tol", type=_positive_float, default=None, help="exit 1 if an interval's angle error is above TOL rad")
+    check.set_defaults(run=_check)
 
     show = sub.add_parser("show", help="play a saved Result in a live meshcat viewer")
     show.add_argument("result", type=_folder, help="folder written by `getup solve`")

@@ -20,7 +20,9 @@ be affine in time on each interval (the midpoint rule's constant torques are).
 
 One integrator (for a model, its force points and the tolerances) serves every interval and
 every N: the torques, the contact parameters and dt are its parameters ``p``; it is mapped over
-the N intervals in one call.
+the N intervals in one call (when CVODES fails on one interval the mapped call stops, and the
+intervals are then integrated one by one so that each failure is reported, as inf with the
+reason, never skipped).
 """
 
 from __future__ import annotations
@@ -36,11 +38,10 @@ from ocp.formulation import contact_points
 from robot.contact import ContactModel
 
 DRIFT_THRESHOLD = 0.1  # rad: the open loop has left the plan when an angle is this far from it
-SUBSAMPLES = 4  # open-loop states compared with the plan per interval (for the drift time)
 MAX_NUM_STEPS = 200_000  # CVODES steps per interval before it gives up
 _CONTROL_AT = (0.25, 0.75)  # where inside an interval the control is sampled (fractions of dt)
 
-_INTEGRATORS: dict[tuple, "_Simulator"] = {}
+_INTEGRATORS: dict[tuple, _Simulator] = {}
 
 
 class _Simulator:
@@ -61,11 +62,10 @@ class _Simulator:
         tau = u0 + s * (u1 - u0) + model.contact_torques(q, forces)
         rhs = ca.vertcat(v, model.forward_dynamics(q, v, tau))
         self.ode = ca.Function("fidelity_ode", [s, x, p], [dt * rhs], ["s", "x", "p"], ["ode"])
-        grid = [k / SUBSAMPLES for k in range(1, SUBSAMPLES + 1)]
         options = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
                    "disable_internal_warnings": True}
         self.integrator = ca.integrator("fidelity", "cvodes", {"t": s, "x": x, "p": p, "ode": self.ode(s, x, p)},
-                                        0.0, grid, options)
+                                        0.0, 1.0, options)
         self.maps: dict[int, ca.Function] = {}
 
     def mapped(self, N: int) -> ca.Function:
@@ -74,8 +74,8 @@ class _Simulator:
         return self.maps[N]
 
     def run(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """One interval: the states (2 nq, SUBSAMPLES) at s = 1/SUBSAMPLES ... 1."""
-        return np.array(self.integrator(x0=x0, p=p)["xf"])
+        """One interval: the state (2 nq) at its end."""
+        return np.array(self.integrator(x0=x0, p=p)["xf"]).ravel()
 
 
 def simulator(model, force_points, rtol: float = 1e-8, atol: float = 1e-10,
@@ -130,14 +130,16 @@ def _percentile(values: np.ndarray, pct: float) -> float:
     return float(np.percentile(values, pct, method="higher")) if values.size else math.nan
 
 
-def _reason(err: Exception) -> str:
+def _reason(err: Exception, max_num_steps: int) -> str:
+    """The last line of casadi's message, without its source location."""
     text = str(err).strip().splitlines()
     last = text[-1] if text else type(err).__name__
-    return last.split(": ", 1)[-1] if "cvodes_interface" in last else last
+    last = last.split(": ", 1)[-1] if "cvodes_interface" in last else last
+    return f"{last} (more than max_num_steps = {max_num_steps} steps)" if "TOO_MUCH_WORK" in last else last
 
 
 def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_threshold: float = DRIFT_THRESHOLD,
-          max_num_steps: int = MAX_NUM_STEPS) -> dict:
+          max_num_steps: int = MAX_NUM_STEPS, open_loop: bool = True) -> dict:
     """Re-integrate every interval of ``result`` and the whole horizon open loop.
 
     Parameters
@@ -153,6 +155,9 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
         rad: the open loop has drifted when an angle is this far from the plan.
     max_num_steps
         CVODES steps allowed per interval; an interval it cannot finish reports inf.
+    open_loop
+        Also simulate the whole horizon open loop (about two thirds of the time taken: once
+        it has left the plan the motion is fast and chaotic); False leaves its entries None.
 
     Returns
     -------
@@ -168,9 +173,10 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
     - ``open_loop_q`` ((N+1) x nq list): the motion from (q_0, v_0) with the planned torques, at
       the nodes (nan after a failure); ``open_loop_final_angle_error`` (rad) at t = T;
       ``open_loop_max_angle_error`` (rad); ``drift_time`` (s): first time an angle is more than
-      ``drift_threshold`` from the plan (checked ``SUBSAMPLES`` times per interval, against
-      the plan sampled by its transcription), the start of the interval where the open loop
-      failed if it failed first, or None; ``open_loop_failure``: None or {interval, reason};
+      ``drift_threshold`` from the plan, at the nodes (where the plan is a state: between them
+      the transcription's interpolation is no motion to compare with), the start of the
+      interval where the open loop failed if it failed first, or None; ``open_loop_failure``:
+      None or {interval, reason};
     - ``settings``: tolerances, threshold, the points carrying forces; ``wall_time`` (s).
     """
     t_start = time.perf_counter()
@@ -192,14 +198,13 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
     ends = np.full((N, 2 * nq), np.nan)
     failures = []
     try:
-        out = np.array(sim.mapped(N)(x0=x0.T, p=p.T)["xf"])  # (2 nq, N SUBSAMPLES)
-        ends[:] = out[:, SUBSAMPLES - 1::SUBSAMPLES].T
+        ends[:] = np.array(sim.mapped(N)(x0=x0.T, p=p.T)["xf"]).T
     except RuntimeError:
         for i in range(N):
             try:
-                ends[i] = sim.run(x0[i], p[i])[:, -1]
+                ends[i] = sim.run(x0[i], p[i])
             except RuntimeError as err:
-                failures.append({"interval": i, "reason": _reason(err)})
+                failures.append({"interval": i, "reason": _reason(err, max_num_steps)})
     with np.errstate(invalid="ignore"):
         angle = np.abs(ends[:, :nq] - q[1:]).max(axis=1)
         velocity = np.abs(ends[:, nq:] - v[1:]).max(axis=1)
@@ -213,30 +218,30 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
     joint = int(np.argmax(np.abs(ends[worst, :nq] - q[worst + 1]))) if np.isfinite(angle[worst]) else None
 
     # The whole horizon open loop from (q_0, v_0).
-    loop = np.full((N * SUBSAMPLES + 1, 2 * nq), np.nan)
+    loop = np.full((N + 1, 2 * nq), np.nan)
     loop[0] = np.hstack([q[0], v[0]])
     failure = None
-    for i in range(N):
+    for i in range(N if open_loop else 0):
         try:
-            states = sim.run(loop[i * SUBSAMPLES], p[i])
+            loop[i + 1] = sim.run(loop[i], p[i])
         except RuntimeError as err:
-            failure = {"interval": i, "reason": _reason(err)}
+            failure = {"interval": i, "reason": _reason(err, max_num_steps)}
             break
-        loop[i * SUBSAMPLES + 1:(i + 1) * SUBSAMPLES + 1] = states.T
-        if not np.all(np.isfinite(states)):
+        if not np.all(np.isfinite(loop[i + 1])):
+            loop[i + 1] = np.nan
             failure = {"interval": i, "reason": "the integration gave a non-finite state"}
             break
-    fine_t = np.concatenate([(t[:-1, None] + dt[:, None] * (np.arange(SUBSAMPLES) / SUBSAMPLES)).ravel(), t[-1:]])
-    plan = result.sample(np.clip(fine_t, t[0], t[-1]), names=("q",))["q"]
-    deviation = np.abs(loop[:, :nq] - plan).max(axis=1)  # nan after a failure
+    deviation = np.abs(loop[:, :nq] - q).max(axis=1)  # nan after a failure
     with np.errstate(invalid="ignore"):
         over = np.flatnonzero(deviation > drift_threshold)
-    drift = float(fine_t[over[0]]) if over.size else None
+    drift = float(t[over[0]]) if over.size else None
     if failure is not None and (drift is None or drift > t[failure["interval"]]):
         drift = float(t[failure["interval"]])
     final = float(deviation[-1]) if failure is None else math.inf
     reached = deviation[np.isfinite(deviation)]
-    nodes = loop[::SUBSAMPLES, :nq]
+    loop_q = [[float(x) for x in row] for row in loop[:, :nq]]
+    if not open_loop:
+        loop_q = final = drift = None
 
     return {
         "max_angle_error": float(angle.max(initial=0.0)),
@@ -248,14 +253,15 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
         "angle_errors": [float(e) for e in angle],
         "velocity_errors": [float(e) for e in velocity],
         "failures": failures,
-        "open_loop_q": [[float(x) for x in row] for row in nodes],
+        "open_loop_q": loop_q,
         "open_loop_final_angle_error": final,
-        "open_loop_max_angle_error": float(reached.max()) if failure is None else math.inf,
+        "open_loop_max_angle_error": None if not open_loop else float(reached.max()) if failure is None else math.inf,
         "drift_time": drift,
         "open_loop_failure": failure,
         "settings": {"integrator": "cvodes", "rtol": float(rtol), "atol": float(atol),
                      "max_num_steps": int(max_num_steps), "drift_threshold": float(drift_threshold),
-                     "subsamples": SUBSAMPLES, "force_points": [model.point_names[k] for k in force_points],
+                     "open_loop": bool(open_loop),
+                     "force_points": [model.point_names[k] for k in force_points],
                      "backend": model.backend},
         "wall_time": time.perf_counter() - t_start,
     }
@@ -263,13 +269,16 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
 
 def summary(report: dict) -> str:
     """One line: the largest and 90th-percentile errors, the worst interval and the drift."""
-    w = report["worst_interval"]
-    drift = report["drift_time"]
+    w, drift = report["worst_interval"], report["drift_time"]
     text = (f"interval errors: angle max {1000 * report['max_angle_error']:.3g} mrad (p90 "
             f"{1000 * report['p90_angle_error']:.3g}), velocity max {report['max_velocity_error']:.3g} rad/s (p90 "
-            f"{report['p90_velocity_error']:.3g}); worst interval {w['index']} at {w['time']:.2f} s; open loop: "
-            f"{'stays within ' + format(report['settings']['drift_threshold'], 'g') + ' rad' if drift is None else f'drifts at {drift:.2f} s'}"
-            f", final error {report['open_loop_final_angle_error']:.3g} rad")
+            f"{report['p90_velocity_error']:.3g}); worst interval {w['index']} at {w['time']:.2f} s")
+    if report["settings"].get("open_loop", True):
+        threshold = report["settings"]["drift_threshold"]
+        text += (f"; open loop: {f'within {threshold:g} rad of the plan' if drift is None else f'leaves the plan at {drift:.2f} s'}"
+                 f", {report['open_loop_final_angle_error']:.3g} rad off at the end")
+        if report["open_loop_failure"]:
+            text += f" (failed on interval {report['open_loop_failure']['interval']})"
     if report["failures"]:
         text += f"; {len(report['failures'])} interval(s) failed ({report['failures'][0]['reason']})"
     return text

@@ -87,7 +87,7 @@ _MODELS: dict[int, robot.Model] = {}  # keeps the models of cached NLPs alive, s
 
 def structure(task: Task) -> tuple:
     """What a Task fixes in the NLP's shape: a new value of anything else is a parameter."""
-    return (task.N, len(task.start), task.contacts, task.ground, tuple(t.structure() for t in task.terms))
+    return (task.N, task.grid, len(task.start), task.contacts, task.ground, tuple(t.structure() for t in task.terms))
 
 
 def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, parallel, log) -> NLP:
@@ -206,7 +206,8 @@ class Problem:
 
     def solve(self, weights=None, contact: ContactModel | None = None, foot=None, start=None, goal=None,
               T: float | None = None, q_lower=None, q_upper=None, initial_guess: Result | None = None,
-              warm_start: bool = False, pseudo_static: bool = True, task: Task | None = None) -> Result:
+              warm_start: bool = False, pseudo_static: bool = True, task: Task | None = None,
+              fidelity: bool = True, refine: float | None = None, max_intervals: int = 1000) -> Result:
         """Solve with new values (each None keeps the task's) and return a :class:`Result`.
 
         Parameters
@@ -226,7 +227,20 @@ class Problem:
             Solve first without inertial terms and start the full dynamics from it (PS+D).
         task
             A whole Task of the same structure, instead of the changes above.
+        fidelity
+            Re-integrate every interval with CVODES and report the errors in
+            ``validation["fidelity"]`` (:mod:`ocp.fidelity`); off saves its time when re-planning.
+        refine, max_intervals
+            Refine the grid until every interval's re-integration error is within ``refine`` rad,
+            with at most ``max_intervals`` intervals (:mod:`ocp.refine`).
         """
+        if refine is not None:
+            from ocp.refine import refine as refined
+
+            return refined(self, refine, max_intervals=max_intervals, log=print if self.verbose else None,
+                           weights=weights, contact=contact, foot=foot, start=start, goal=goal, T=T,
+                           q_lower=q_lower, q_upper=q_upper, initial_guess=initial_guess, warm_start=warm_start,
+                           pseudo_static=pseudo_static, task=task)
         t_start = time.perf_counter()
         if task is None:
             task = self.with_values(weights, contact, foot, start, goal, T, q_lower, q_upper)
@@ -283,6 +297,10 @@ class Problem:
         result = _result(self.model, task, nlp, x, p, np.array(sol["g"]).ravel(), lbx, ubx, phases, options)
         result.phases[0].build_time += time.perf_counter() - t_start - sum(
             ph.wall_time + ph.build_time for ph in phases)  # the readout, counted once
+        if fidelity:
+            from ocp import fidelity as check
+
+            result.validation["fidelity"] = check.check(result, self.model)
         return result
 
     def _guess(self, nlp: NLP, task: Task, p: np.ndarray, known: dict | None) -> np.ndarray:
@@ -290,7 +308,8 @@ class Problem:
         previous solution) that this layout has too; contact variables from the contact model
         along the guess unless known."""
         lay, scheme = nlp.layout, nlp.scheme
-        guess = scheme.initial_guess(lay, task.start, task.goal, task.T)
+        nodes = {} if task.grid is None else {"nodes": task.nodes}
+        guess = scheme.initial_guess(lay, task.start, task.goal, task.T, **nodes)
         for name, value in (known or {}).items():
             if name in lay.sizes:
                 if np.shape(value) != lay.sizes[name]:
@@ -397,7 +416,7 @@ def _result(model, task: Task, nlp: NLP, x, p, g, lbx, ubx, phases, options) -> 
     grids.update({"forces": "intervals", "hinge": "intervals", "foot_margins": "intervals", "points": "nodes"})
     return Result(
         task=task.name, backend=model.backend, options=options, point_names=tuple(model.point_names),
-        active=tuple(task.contacts), t=np.linspace(0.0, task.T, N + 1), q=blocks["q"], v=blocks["v"], u=blocks["u"],
+        active=tuple(task.contacts), t=task.T * task.nodes, q=blocks["q"], v=blocks["v"], u=blocks["u"],
         forces=per_point, hinge=interval["reaction"], foot_margins=foot_values, points=points, costs=costs,
         phases=phases, validation=validation, definition=task,
         model={"name": model.name, "backend": model.backend, "nq": model.nq, "urdf": model.urdf},

@@ -157,6 +157,9 @@ class Result:
             f"penetration {1000 * _num(v.get('max_penetration'), nan):.1f} mm "
             f"(other points {1000 * _num(v.get('max_inactive_penetration'), nan):.1f} mm)"
         )
+        fidelity = v.get("fidelity")
+        if fidelity:
+            text += f"; re-integrated: largest interval error {1000 * _num(fidelity.get('max_angle_error'), nan):.3g} mrad"
         if v.get("notes"):
             text += "; " + "; ".join(v["notes"])
         return text

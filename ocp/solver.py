@@ -25,6 +25,9 @@ def solve(
     parallel: int = 1,
     warm_start: bool = False,
     transcription: str = "midpoint",
+    fidelity: bool = True,
+    refine: float | None = None,
+    max_intervals: int = 1000,
     **task_changes,
 ) -> Result:
     """Solve ``task`` (a benchmark name or a :class:`~ocp.tasks.Task`) and return a Result.
@@ -47,7 +50,8 @@ def solve(
         task = task.with_options(**task_changes)
     problem = Problem(task, backend=backend, transcription=transcription, contacts=contacts, inactive=inactive,
                       model=model, compiled=compiled, parallel=parallel, ipopt=ipopt, verbose=verbose)
-    return problem.solve(weights=weights, contact=contact, T=T, warm_start=warm_start, pseudo_static=pseudo_static)
+    return problem.solve(weights=weights, contact=contact, T=T, warm_start=warm_start, pseudo_static=pseudo_static,
+                         fidelity=fidelity, refine=refine, max_intervals=max_intervals)
 
 
 __all__ = ["IPOPT_DEFAULTS", "WARM_START", "solve"]

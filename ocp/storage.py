@@ -26,7 +26,7 @@ RESULT_FILES = frozenset({"result.npz", "result.json"})
 # The names viz writes (viz.figures.FIGURES and the page); listed here so that storage needs no
 # matplotlib. tests/test_storage.py checks that the two lists agree.
 FIGURE_FILES = frozenset({"filmstrip.png", "states_inputs.png", "heel.png", "hand_forces.png", "costs.png",
-                          "animation.html"})
+                          "fidelity.png", "animation.html"})
 OUTPUT_FILES = RESULT_FILES | FIGURE_FILES
 
 _REASONS = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded", errno.EFBIG: "file-size limit",

@@ -36,6 +36,9 @@ class Task:
         Joint bounds (rad) replacing the model's, or None to use the model's.
     ground
         Whether there is a ground at y = 0 (its penetration is then reported and checked).
+    grid
+        Node times as fractions of T (N + 1 increasing numbers from 0 to 1), or None for the
+        uniform grid; mesh refinement makes non-uniform ones.
     """
 
     name: str
@@ -50,6 +53,7 @@ class Task:
     q_lower: tuple[float, ...] | None = None
     q_upper: tuple[float, ...] | None = None
     ground: bool = True
+    grid: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -79,6 +83,16 @@ class Task:
             raise ValueError(f"two terms of task {self.name!r} share a name: {names}")
         if not isinstance(self.ground, bool):
             raise ValueError(f"Task.ground must be True or False, got {self.ground!r}")
+        if self.grid is not None:
+            grid = vector("Task.grid", self.grid, self.N + 1)
+            if grid[0] != 0.0 or grid[-1] != 1.0 or not all(b > a for a, b in zip(grid, grid[1:])):
+                raise ValueError("Task.grid must increase strictly from 0 to 1")
+            set_("grid", grid)
+
+    @property
+    def nodes(self) -> np.ndarray:
+        """Node times as fractions of T, shape (N + 1,)."""
+        return np.arange(self.N + 1) / self.N if self.grid is None else np.array(self.grid)
 
     @property
     def terms(self) -> tuple[Term, ...]:
@@ -139,7 +153,7 @@ class Task:
         values["constraints"] = tuple(term_from_dict(t) for t in data.get("constraints", ()))
         if "contact" in data:
             values["contact"] = ContactModel(**data["contact"])
-        for k in ("start", "goal", "contacts", "q_lower", "q_upper"):
+        for k in ("start", "goal", "contacts", "q_lower", "q_upper", "grid"):
             if values.get(k) is not None:
                 values[k] = tuple(values[k])
         return cls(**values)

@@ -173,3 +173,72 @@ def write_all(result, directory: str | Path, dpi: int = 110) -> list[Path]:
         # Whole or not at all: a full disk leaves the old PNG, not a truncated one.
         paths.append(write_atomic(directory / f"{name}.png", buffer.getvalue()))
     return paths
+
+
+def fidelity(result, report=None, model=None):
+    """How far the model's own dynamics are from the plan (:func:`ocp.fidelity.check`): each
+    interval re-integrated from its start node (angle and velocity errors at its end, log scale)
+    and the whole horizon open loop against the plan. ``report`` is computed when None (with
+    ``model`` for a robot other than the humanoid); non-finite errors (failed integrations) are
+    marked at the top of their axes."""
+    if report is None:
+        from ocp.fidelity import check
+
+        report = check(result, model=model)
+    tm = result.times("u")
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True)
+    rows = ((axes[0], np.asarray(report["angle_errors"], dtype=float), "angle error (rad)"),
+            (axes[1], np.asarray(report["velocity_errors"], dtype=float), "velocity error (rad/s)"))
+    for ax, errors, label in rows:
+        finite = np.isfinite(errors) & (errors > 0)
+        ax.semilogy(tm[finite], errors[finite], ".-", color="tab:blue", ms=4, lw=1)
+        top = errors[finite].max() * 3 if finite.any() else 1.0
+        failed = ~np.isfinite(errors)
+        if failed.any():
+            ax.plot(tm[failed], np.full(failed.sum(), top), "x", color="tab:red", label="integration failed")
+            ax.legend(fontsize=8, loc="lower right")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, which="both")
+    w = report["worst_interval"]
+    axes[0].axvline(tm[w["index"]], color="tab:red", lw=0.8, alpha=0.6)
+
+    ax = axes[2]
+    nq = result.q.shape[1]
+    loop = report.get("open_loop_q")  # None when the report was made without the open loop
+    loop = np.full((len(result.t), nq), np.nan) if loop is None else \
+        np.asarray([[np.nan if x is None else x for x in row] for row in loop], dtype=float)
+    names = JOINTS[:nq] if nq <= len(JOINTS) else [f"q{j + 1}" for j in range(nq)]
+    for j, name in enumerate(names):
+        line, = ax.plot(result.t, np.degrees(result.q[:, j]), label=name)
+        ax.plot(result.t, np.degrees(loop[:, j]), "--", color=line.get_color(), lw=1)
+    low, high = np.degrees(result.q.min()), np.degrees(result.q.max())
+    ax.set_ylim(low - 0.15 * (high - low) - 10, high + 0.15 * (high - low) + 10)  # the open loop may leave far
+    drift = report["drift_time"]
+    if drift is not None:
+        ax.axvline(drift, color="0.3", lw=1, ls=":")
+        ax.text(drift, ax.get_ylim()[1], f" drift at {drift:.2f} s", va="top", fontsize=8)
+    ax.set_ylabel("angle (deg): plan —, open loop --")
+    ax.set_xlabel("time (s)")
+    ax.legend(ncol=5, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18))
+    ax.grid(alpha=0.3)
+    worst = report["max_angle_error"]
+    largest = "inf (integration failed)" if not np.isfinite(worst) else f"{1000 * worst:.3g} mrad"
+    _title(axes[0], result, f"{result.task}: the model re-integrated on each interval\n"
+                            f"largest angle error {largest} (interval {w['index']} at {w['time']:.2f} s)")
+    fig.tight_layout()
+    return fig
+
+
+def fidelity_of(result):
+    """The fidelity figure from the report the Result carries (computed for a humanoid Result
+    that has none; a robot solved with ``fidelity=False`` gets a figure that says so)."""
+    report = result.validation.get("fidelity")
+    if report is None and (result.model or {}).get("name", "humanoid") != "humanoid":
+        fig, ax = plt.subplots(figsize=(8, 2))
+        ax.axis("off")
+        ax.text(0.5, 0.5, f"{result.task}: no fidelity report (solved with fidelity=False)", ha="center")
+        return fig
+    return fidelity(result, report)
+
+
+FIGURES["fidelity"] = fidelity_of

@@ -6,6 +6,11 @@ with a = (v_{i+1} - v_i) / dt, and q_{i+1} - q_i = v_m dt ties the nodes togethe
 the state alone are summed over the nodes times dt (the thesis's L_qd and L_yH), terms with
 inputs over the intervals at their midpoints times dt.
 
+On a non-uniform grid (``Task.grid``, made by mesh refinement) interval i is dt h_i long, with
+dt = T / N the NLP's parameter and h_i = N (s_{i+1} - s_i) its piece's data, and node k weighs
+dt (h_{k-1} + h_k) / 2 (h at the ends): on the uniform grid every h is exactly 1, the thesis's
+rule.
+
 Variable blocks, time-major: q (N+1, nq), v (N+1, nq), u (N, nq) and the contact
 formulation's (N, ...) blocks (augmented: f (N, n_forces, 2), [F_t, F_n] last).
 """
@@ -39,13 +44,20 @@ class Midpoint:
 
     def stages(self, form, layout: Layout) -> list[Stage]:
         N, nq = layout.sizes["q"][0] - 1, form.model.nq
-        dt = form.params["dt"]
+        step = form.params["dt"]
+        nodes = form.task.nodes
+        if form.task.grid is None:  # exactly 1, so that the thesis's sums are computed as written
+            h, weight = np.ones(N), np.ones(N + 1)
+        else:
+            h = np.diff(nodes) * N
+            weight = np.concatenate([[h[0]], (h[:-1] + h[1:]) / 2, [h[-1]]])
         index = layout.unpack(np.arange(layout.n_variables))
 
         # The interval: z = [q_i, q_i+1, v_i, v_i+1, u_i, contact variables_i].
         q0, q1, v0, v1, u = (ca.SX.sym(s, nq) for s in ("q0", "q1", "v0", "v1", "u"))
         variables = form.variables()
-        s = ca.SX.sym("s")  # t / T at the midpoint
+        s, hs = ca.SX.sym("s"), ca.SX.sym("h")  # t / T at the midpoint, the interval's relative length
+        dt = step * hs
         qm, vm, am = (q0 + q1) / 2, (v0 + v1) / 2, (v1 - v0) / dt
         at = form.interval(qm, vm, am, u, variables, s)
         rows = [("dynamics", at["dynamics"], 0.0, 0.0), ("kinematics", q1 - q0 - vm * dt, 0.0, 0.0)]
@@ -59,15 +71,15 @@ class Midpoint:
         var_index = [index[name].reshape(N, -1) for name in variables]
         interval = Stage(
             name="interval", z=ca.vertcat(q0, q1, v0, v1, u, *[ca.vec(v) for v in variables.values()]),
-            p=form.p, d=s, g=g, c=sum(costs.values()) if costs else ca.SX(0),
+            p=form.p, d=ca.vertcat(s, hs), g=g, c=sum(costs.values()) if costs else ca.SX(0),
             index=np.hstack([index["q"][:-1], index["q"][1:], index["v"][:-1], index["v"][1:], index["u"],
                              *var_index]).T,
-            data=((np.arange(N) + 0.5) / N)[None, :],
+            data=np.vstack([(nodes[:-1] + nodes[1:]) / 2, h]),
             lbg=lbg[:, None].repeat(N, axis=1), ubg=ubg[:, None].repeat(N, axis=1), outputs=outputs, grid=INTERVALS,
         )
 
-        # The node: z = [q_k, v_k], d = t_k / T.
-        q, v, s = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("s")
+        # The node: z = [q_k, v_k], d = [t_k / T, its quadrature weight].
+        q, v, s, w = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("s"), ca.SX.sym("w")
         node_costs, node_rows = form.state(q, v, s)
         g = ca.vertcat(*[r[1] for r in node_rows]) if node_rows else ca.SX(0, 1)
         lb = np.concatenate([np.broadcast_to(r[2], r[1].numel()) for r in node_rows]) if node_rows else np.zeros(0)
@@ -76,10 +88,11 @@ class Midpoint:
         at_ends = np.concatenate([np.full(r[1].numel(), r[4]) for r in node_rows]) if node_rows else np.zeros(0, bool)
         lbg[np.ix_(~at_ends, [0, N])] = -np.inf  # the fixed end postures need not meet these
         ubg[np.ix_(~at_ends, [0, N])] = np.inf
-        costs = {f"cost:{k}": v * dt for k, v in node_costs.items()}
+        costs = {f"cost:{k}": v * (step * w) for k, v in node_costs.items()}
         node = Stage(
-            name="node", z=ca.vertcat(q, v), p=form.p, d=s, g=g, c=sum(costs.values()) if costs else ca.SX(0),
-            index=np.hstack([index["q"], index["v"]]).T, data=(np.arange(N + 1) / N)[None, :],
+            name="node", z=ca.vertcat(q, v), p=form.p, d=ca.vertcat(s, w), g=g,
+            c=sum(costs.values()) if costs else ca.SX(0),
+            index=np.hstack([index["q"], index["v"]]).T, data=np.vstack([nodes, weight]),
             lbg=lbg, ubg=ubg, outputs={**{r[0]: r[1] for r in node_rows}, **costs}, grid=NODES,
         )
         return [interval, node]
@@ -95,10 +108,10 @@ class Midpoint:
             arr["v"][0] = arr["v"][-1] = 0.0
         return layout.pack(lo), layout.pack(hi)
 
-    def initial_guess(self, layout: Layout, start, goal, T: float) -> dict[str, np.ndarray]:
+    def initial_guess(self, layout: Layout, start, goal, T: float, nodes=None) -> dict[str, np.ndarray]:
         """Section 4.1.4: joint angles interpolated linearly, their constant rate, zero torques."""
         N = layout.sizes["u"][0]
-        s = np.linspace(0.0, 1.0, N + 1)[:, None]
+        s = (np.linspace(0.0, 1.0, N + 1) if nodes is None else np.asarray(nodes))[:, None]
         start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
         v = np.tile((goal - start) / T, (N + 1, 1))
         v[0] = v[-1] = 0.0

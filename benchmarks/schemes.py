@@ -1,0 +1,81 @@
+"""The schemes side by side on the four tasks: how faithful each plan is to the dynamics.
+
+For each task: midpoint N = 100, midpoint refined to 1 mrad, and every other registered
+scheme at N = 100 (PS+D, augmented, minimal, Pinocchio backend): variables, iterations, Ipopt
+time (median of --repeats), cost, the largest and 90th-percentile re-integration error of an
+interval (CVODES, ocp.fidelity) and success. Writes its section of BENCHMARKS.md.
+
+    python benchmarks/schemes.py [--repeats 3] [--N 100] [--tol 1e-3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from datetime import date
+
+import robot
+from ocp.humanoid import TASK_NAMES, humanoid_task
+from ocp.problem import Problem
+from ocp.transcriptions import TRANSCRIPTIONS
+
+sys.path.insert(0, os.path.dirname(__file__))
+from sections import machine, write_section  # noqa: E402
+
+
+def row(label, result, seconds) -> str:
+    f = result.validation["fidelity"]
+    return (f"| {result.task} | {label} | {result.definition.N} | {result.iterations} | {seconds:.2f} | "
+            f"{sum(result.costs.values()):.1f} | {1000 * f['max_angle_error']:.2f} | {1000 * f['p90_angle_error']:.2f} | "
+            f"{result.success} |")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--N", type=int, default=100)
+    parser.add_argument("--tol", type=float, default=1e-3)
+    args = parser.parse_args()
+    model = robot.humanoid("pinocchio")
+    tasks = {name: humanoid_task(name).with_options(N=args.N) for name in TASK_NAMES}
+    lines = []
+    for name in TASK_NAMES:
+        for scheme in TRANSCRIPTIONS:
+            problem = Problem(tasks[name], model=model, transcription=scheme)
+            times = []
+            for _ in range(args.repeats):
+                result = problem.solve()
+                times.append(result.solve_time)
+            lines.append(row(scheme, result, statistics.median(times)))
+            print(lines[-1], flush=True)
+        problem = Problem(tasks[name], model=model)
+        t0 = time.perf_counter()
+        refined = problem.solve(refine=args.tol)
+        wall = time.perf_counter() - t0
+        rounds = refined.validation["refinement"]["rounds"]
+        lines.append(row(f"midpoint refined to {1000 * args.tol:g} mrad ({len(rounds) - 1} rounds, {wall:.1f} s "
+                         "in all)", refined, refined.solve_time))
+        print(lines[-1], flush=True)
+    text = "\n".join([
+        "## Schemes and fidelity: do the plans follow the dynamics?",
+        "",
+        f"`python benchmarks/schemes.py --repeats {args.repeats} --N {args.N} --tol {args.tol:g}` on {date.today()}; "
+        f"{machine()}.",
+        "Pinocchio backend, PS+D, augmented contacts, minimal. Error: each interval re-integrated from its start "
+        "state with its torque, the same model and contact law, by CVODES (rtol 1e-8); the largest joint-angle gap "
+        "at the interval's end. Time: Ipopt, median of the repeats (refined: the last round's solve).",
+        "",
+        "| task | scheme | intervals | iterations | time (s) | cost | max error (mrad) | p90 error (mrad) | success |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        *lines,
+    ])
+    print(text)
+    write_section("schemes", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

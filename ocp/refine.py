@@ -1,0 +1,97 @@
+"""Mesh refinement: split the intervals the dynamics do not reproduce, and solve again.
+
+After each solve the fidelity check (:mod:`ocp.fidelity`) re-integrates every interval with
+CVODES; an interval whose angle error is above ``tol`` is split into pieces small enough for
+the scheme's local error (O(h^3) for the midpoint rule) to fall below it, the previous solution
+is sampled onto the new grid and the dynamic phase is solved from there. This stops when every
+interval is within ``tol`` or when the next grid would pass ``max_intervals`` or ``max_rounds``:
+then the Result says so in its validation, never silently.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ocp import fidelity
+from ocp.result import Result
+
+ORDER = 3  # the local error of one midpoint step falls like h^3
+
+
+def split(nodes: np.ndarray, errors: np.ndarray, tol: float, most: int = 4) -> np.ndarray:
+    """New node fractions: each interval with an error above ``tol`` cut into equal pieces, as
+    many as its error asks for (at most ``most``)."""
+    out = [nodes[:1]]
+    for i, error in enumerate(errors):
+        pieces = 1
+        if not math.isfinite(error):
+            pieces = most
+        elif error > tol:
+            pieces = min(most, max(2, math.ceil((error / tol) ** (1 / ORDER))))
+        out.append(np.linspace(nodes[i], nodes[i + 1], pieces + 1)[1:])
+    grid = np.concatenate(out)
+    grid[-1] = 1.0
+    return grid
+
+
+def resampled(result: Result, task) -> Result:
+    """``result`` moved onto ``task``'s grid by its own interpolation, to start a solve from."""
+    t = task.T * task.nodes
+    mid = (t[1:] + t[:-1]) / 2
+    at_nodes = result.sample(t, names=("q", "v", "points"))
+    at_mid = result.sample(mid, names=("u", "forces"))
+    return replace(result, t=t, q=at_nodes["q"], v=at_nodes["v"], points=at_nodes["points"], u=at_mid["u"],
+                   forces=at_mid["forces"], hinge=np.zeros((task.N, 2)),
+                   foot_margins=np.zeros((task.N, result.foot_margins.shape[1])))
+
+
+def refine(problem, tol: float, max_intervals: int = 1000, max_rounds: int = 8, log=None, **solve_options) -> Result:
+    """Solve ``problem`` (an :class:`ocp.Problem`), then refine its grid until every interval's
+    re-integration error is within ``tol`` (rad).
+
+    Returns the last Result; its ``validation["refinement"]`` lists each round (intervals,
+    largest error, iterations, seconds) and says whether ``tol`` was reached and, if not, why.
+    """
+    from ocp.problem import Problem
+
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+        raise ValueError(f"refine tolerance must be a positive number of radians, got {tol!r}")
+    t0 = time.perf_counter()
+    solve_options = {k: v for k, v in solve_options.items() if v is not None or k == "initial_guess"}
+    result = problem.solve(fidelity=False, **solve_options)
+    task, rounds, reason = result.definition, [], None
+    for k in range(max_rounds + 1):
+        report = fidelity.check(result, problem.model)
+        errors = np.array([math.inf if e is None else e for e in report["angle_errors"]])
+        rounds.append({"intervals": task.N, "max_angle_error": report["max_angle_error"],
+                       "p90_angle_error": report["p90_angle_error"], "iterations": result.iterations,
+                       "seconds": time.perf_counter() - t0, "success": result.success})
+        if log:
+            log(f"refinement round {k}: {task.N} intervals, largest error {1000 * report['max_angle_error']:.2f} mrad")
+        if not result.success:
+            reason = f"the solve on {task.N} intervals failed ({result.failure})"
+            break
+        if np.all(errors <= tol):
+            break
+        if k == max_rounds:
+            reason = f"{max_rounds} rounds were not enough"
+            break
+        nodes = split(task.nodes, errors, tol)
+        if len(nodes) - 1 > max_intervals:
+            reason = f"the next grid would have {len(nodes) - 1} intervals, more than max_intervals = {max_intervals}"
+            break
+        task = task.with_options(N=len(nodes) - 1, grid=tuple(nodes))
+        finer = Problem(task, model=problem.model, transcription=problem.scheme.name, contacts=problem.contacts,
+                        inactive=problem.inactive, compiled=problem.compiled, parallel=problem.parallel,
+                        ipopt=problem.ipopt, verbose=problem.verbose)
+        result = finer.solve(initial_guess=resampled(result, task), pseudo_static=False, fidelity=False)
+    result.validation["fidelity"] = report
+    result.validation["refinement"] = {"tol": tol, "reached": reason is None, "reason": reason, "rounds": rounds}
+    if reason is not None:
+        result.validation.setdefault("notes", []).append(f"refinement to {1000 * tol:g} mrad stopped: {reason}")
+        result.validation["ok"] = False
+    return result

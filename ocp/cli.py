@@ -181,8 +181,15 @@ def _show(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad arguments get one line that names them (argparse would print the whole usage first)."""
+
+    def error(self, message):
+        self.exit(BAD_INPUT, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="getup", description=__doc__)
+    parser = _Parser(prog="getup", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     report = sub.add_parser("report", help="compare the two dynamics backends and print their casadi graph sizes")

@@ -62,7 +62,9 @@ class Task:
         set_("N", integer("Task.N", self.N))
         set_("T", positive("Task.T", self.T))
         set_("start", vector("Task.start", self.start))
-        set_("goal", vector("Task.goal", self.goal, len(self.start)))
+        set_("goal", vector("Task.goal", self.goal))
+        if len(self.goal) != len(self.start):
+            raise ValueError(f"Task.start has {len(self.start)} angles but Task.goal has {len(self.goal)}")
         for label in ("q_lower", "q_upper"):
             if getattr(self, label) is not None:
                 set_(label, vector(f"Task.{label}", getattr(self, label), len(self.start)))
@@ -107,7 +109,7 @@ class Task:
         for term in self.terms:
             if term.name == name:
                 return term
-        raise KeyError(f"task {self.name!r} has no term {name!r}; its terms are {[t.name for t in self.terms]}")
+        raise ValueError(f"task {self.name!r} has no term {name!r}; its terms are {[t.name for t in self.terms]}")
 
     def with_options(self, **changes) -> "Task":
         """A copy with some fields changed (``N``, ``T``, ``contact`` ...); ``weights=`` takes a

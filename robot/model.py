@@ -111,7 +111,7 @@ class Model:
         try:
             return self.point_names.index(name)
         except ValueError:
-            raise KeyError(f"{self.name} has no point '{name}'; its points are {list(self.point_names)}") from None
+            raise ValueError(f"{self.name} has no point '{name}'; its points are {list(self.point_names)}") from None
 
     def point_jacobian(self, q, k: int | str):
         """Jacobian (2 x nq) of point ``k`` (index or name): its velocity is ``J @ v``."""

@@ -107,5 +107,5 @@ def test_point_jacobians_match_finite_differences(model, states):
 def test_point_jacobian_by_name(model):
     q = np.linspace(0.3, 1.5, 5)
     np.testing.assert_array_equal(np.array(model.point_jacobian(q, "hand")), np.array(model.point_jacobian(q, 5)))
-    with pytest.raises(KeyError, match="no point 'toe'"):
+    with pytest.raises(ValueError, match="no point 'toe'"):
         model.point_jacobian(q, "toe")

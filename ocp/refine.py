@@ -41,12 +41,12 @@ def split(nodes: np.ndarray, errors: np.ndarray, tol: float, most: int = 4) -> n
 def resampled(result: Result, task) -> Result:
     """``result`` moved onto ``task``'s grid by its own interpolation, to start a solve from."""
     t = task.T * task.nodes
-    mid = (t[1:] + t[:-1]) / 2
+    scheme = result.transcription
     at_nodes = result.sample(t, names=("q", "v", "points"))
-    at_mid = result.sample(mid, names=("u", "forces"))
-    return replace(result, t=t, q=at_nodes["q"], v=at_nodes["v"], points=at_nodes["points"], u=at_mid["u"],
-                   forces=at_mid["forces"], hinge=np.zeros((task.N, 2)),
-                   foot_margins=np.zeros((task.N, result.foot_margins.shape[1])))
+    u = result.sample(scheme.times(result._grid("u"), t), names=("u",))["u"]
+    forces = result.sample(scheme.times(result._grid("forces"), t), names=("forces",))["forces"]
+    return replace(result, t=t, q=at_nodes["q"], v=at_nodes["v"], points=at_nodes["points"], u=u, forces=forces,
+                   hinge=np.zeros((task.N, 2)), foot_margins=np.zeros((task.N, result.foot_margins.shape[1])))
 
 
 def refine(problem, tol: float, max_intervals: int = 1000, max_rounds: int = 8, log=None, **solve_options) -> Result:

@@ -135,8 +135,10 @@ class Result:
 
     def sample(self, t, names=("q", "v", "u", "forces", "points")) -> dict[str, np.ndarray]:
         """The arrays ``names`` at times ``t`` (s), by the transcription's interpolation."""
-        values = {k: getattr(self, k) for k in names}
-        return self.transcription.sample(values, {k: self._grid(k) for k in names}, self.t, t)
+        wanted = list(dict.fromkeys([*names, "q", "v"]))  # a scheme's interpolation of q may need v
+        values = {k: getattr(self, k) for k in wanted}
+        out = self.transcription.sample(values, {k: self._grid(k) for k in wanted}, self.t, t)
+        return {k: out[k] for k in names}
 
     def blocks(self) -> dict[str, np.ndarray]:
         """The NLP variable blocks this Result determines, by name, to start another solve from:

@@ -76,12 +76,13 @@ def filmstrip(result, period: float = FRAME_PERIOD, compare=None, labels=("resul
 def states_and_inputs(result):
     """Joint angles, velocities and torques against time (Figure 4.4)."""
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    tm = result.times("u")
+    fine = np.linspace(result.t[0], result.t[-1], 20 * (len(result.t) - 1) + 1)
+    u = result.sample(fine, names=("u",))["u"]  # as the scheme holds or ramps it between nodes
     names = JOINTS[: result.q.shape[1]] if result.q.shape[1] <= len(JOINTS) else [f"q{j + 1}" for j in range(result.q.shape[1])]
     for j, name in enumerate(names):
         axes[0].plot(result.t, np.degrees(result.q[:, j]), label=name)
         axes[1].plot(result.t, np.degrees(result.v[:, j]), label=name)
-        axes[2].step(tm, result.u[:, j], where="mid", label=name)
+        axes[2].plot(fine, u[:, j], label=name)
     axes[0].set_ylabel("angle (deg)")
     axes[1].set_ylabel("velocity (deg/s)")
     axes[2].set_ylabel("torque (N m)")
@@ -102,7 +103,7 @@ def heel_constraints(result):
     foot = foot_of(result.definition) if result.definition is not None else None
     foot = foot or Foot(**(result.options.get("foot") or {}))  # a Result of schema 1 kept it there
     a01, a02, mu = foot.a01, foot.a02, foot.mu
-    tm = result.times("u")
+    tm = result.times("hinge")
     ft, fn = result.hinge[:, 0], result.hinge[:, 1]
     cop = result.u[:, 0] / np.where(np.abs(fn) > 1e-9, fn, np.nan)
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
@@ -127,7 +128,7 @@ def heel_constraints(result):
 def contact_forces(result, point: str = "hand"):
     """Normal and tangential ground force on one point (Figure 4.6)."""
     k = result.point_names.index(point)
-    tm = result.times("u")
+    tm = result.times("forces")
     fig, ax = plt.subplots(figsize=(8, 3.5))
     ax.plot(tm, result.forces[:, k, 1], label="normal")
     ax.plot(tm, result.forces[:, k, 0], label="tangential")
@@ -185,7 +186,7 @@ def fidelity(result, report=None, model=None):
         from ocp.fidelity import check
 
         report = check(result, model=model)
-    tm = result.times("u")
+    tm = (result.t[1:] + result.t[:-1]) / 2  # one error per interval
     fig, axes = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True)
     rows = ((axes[0], np.asarray(report["angle_errors"], dtype=float), "angle error (rad)"),
             (axes[1], np.asarray(report["velocity_errors"], dtype=float), "velocity error (rad/s)"))

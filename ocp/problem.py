@@ -317,7 +317,7 @@ class Problem:
                                      f"{lay.sizes[name]} (another N?)")
                 guess[name] = np.asarray(value, dtype=float)
         if hasattr(scheme, "complete_guess"):  # blocks the scheme derives from the others
-            guess = scheme.complete_guess(lay, guess, known or {})
+            guess = scheme.complete_guess(lay, guess, known or {}, p=p, t_nodes=task.T * task.nodes)
         missing = [b.name for b in lay.blocks if b.name not in guess]
         if missing:  # contact variables: a known solution's forces, or the contact model's along the guess
             shape = lay.sizes[missing[0]]

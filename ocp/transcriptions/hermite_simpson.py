@@ -79,7 +79,6 @@ NODES, INTERVALS, STARTS = "nodes", "intervals", "interval_starts"
 #: Simpson's weights of an interval's start, midpoint and end, as fractions of its length.
 SIMPSON = (1 / 6, 4 / 6, 1 / 6)
 
-_STEP = "hermite_simpson.h"  # interval lengths (s), from initial_guess to complete_guess
 
 
 def _rows(rows: list):
@@ -232,22 +231,21 @@ class HermiteSimpson:
         start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
         v = np.tile((goal - start) / T, (N + 1, 1))
         v[0] = v[-1] = 0.0
-        return {"q": start + s[:, None] * (goal - start), "v": v, "u": np.zeros(layout.sizes["u"]),
-                _STEP: T * np.diff(s)}
+        return {"q": start + s[:, None] * (goal - start), "v": v, "u": np.zeros(layout.sizes["u"])}
 
-    def complete_guess(self, layout: Layout, guess: dict, known: dict, p=None) -> dict:
+    def complete_guess(self, layout: Layout, guess: dict, known: dict, p=None, t_nodes=None) -> dict:
         """The blocks this scheme adds, from q and v (the guess's or a known solution's: a
         midpoint-rule phase or Result), unless given.
 
         a by finite differences of v (central inside, one-sided at the ends), ac = (v_i+1 -
         v_i) / h, vc and qc by the Hermite formulas; contact variables from the contact model at
-        each point's state, with the parameters ``p`` if given, else the values of the task the
-        NLP was built with (``Problem._guess`` does not pass the solve's ``p``).
+        each point's state, with the solve's parameters ``p`` (else those the NLP was built with);
+        ``t_nodes`` the node times (s).
         """
         guess = dict(guess)
-        if _STEP not in guess:
-            raise ValueError("hermite_simpson.complete_guess completes the guess of its own initial_guess")
-        h = np.asarray(guess.pop(_STEP), dtype=float)[:, None]
+        if t_nodes is None:
+            raise ValueError("hermite_simpson.complete_guess needs the node times t_nodes")
+        h = np.diff(np.asarray(t_nodes, dtype=float))[:, None]
         q, v = guess["q"], guess["v"]
         t = np.r_[0.0, np.cumsum(h)]
         guess.setdefault("a", np.gradient(v, t, axis=0, edge_order=1))

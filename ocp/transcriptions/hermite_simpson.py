@@ -73,32 +73,13 @@ import casadi as ca
 import numpy as np
 
 from ocp.assembly import Block, Layout, Stage
+from ocp.transcriptions.common import bounds, interpolate, linear_guess, node_bounds, sample_times, stack, steps
 
 NODES, INTERVALS, STARTS = "nodes", "intervals", "interval_starts"
 
 #: Simpson's weights of an interval's start, midpoint and end, as fractions of its length.
 SIMPSON = (1 / 6, 4 / 6, 1 / 6)
 
-
-
-def _rows(rows: list):
-    """Stacked expressions and bounds of [(name, g, lower, upper, ...)]."""
-    if not rows:
-        return ca.SX(0, 1), np.zeros(0), np.zeros(0)
-    g = ca.vertcat(*[r[1] for r in rows])
-    lbg = np.concatenate([np.broadcast_to(r[2], r[1].numel()) for r in rows])
-    ubg = np.concatenate([np.broadcast_to(r[3], r[1].numel()) for r in rows])
-    return g, lbg, ubg
-
-
-def _grid(task, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """Node times as fractions of T and each interval's length relative to T / N (exactly 1 on
-    the uniform grid); a task without ``grid`` is uniform."""
-    grid = getattr(task, "grid", None)
-    if grid is None:
-        return np.arange(N + 1) / N, np.ones(N)
-    nodes = np.asarray(grid, dtype=float)
-    return nodes, np.diff(nodes) * N
 
 
 def _at_nodes(name: str) -> str:
@@ -139,7 +120,7 @@ class HermiteSimpson:
     def stages(self, form, layout: Layout) -> list[Stage]:
         N, nq = layout.sizes["q"][0] - 1, form.model.nq
         step = form.params["dt"]
-        nodes, h = _grid(form.task, N)
+        nodes, h = steps(form.task, N)
         index = layout.unpack(np.arange(layout.n_variables))
         names = list(form.contact.variables(form.points.n_forces))
 
@@ -162,7 +143,7 @@ class HermiteSimpson:
         ]
         rows += at["constraints"]
         rows += [r[:4] for r in state_rows]  # no fixed posture at a midpoint: every bound holds
-        g, lbg, ubg = _rows(rows)
+        g, lbg, ubg = stack(rows)
         costs = {f"cost:{k}": dt * SIMPSON[1] * c for k, c in {**at["costs"], **state_costs}.items()}
         outputs = {**{r[0]: r[1] for r in rows}, **costs, "forces": at["forces"], "modelled": at["modelled"],
                    "reaction": at["reaction"]}
@@ -186,12 +167,7 @@ class HermiteSimpson:
         at = form.interval(q, v, a, un, variables, sn)
         state_costs, state_rows = form.state(q, v, sn)
         rows = [("dynamics", at["dynamics"], 0.0, 0.0)] + at["constraints"]
-        g, lb, ub = _rows(rows + state_rows)
-        lbg, ubg = lb[:, None].repeat(N + 1, axis=1), ub[:, None].repeat(N + 1, axis=1)
-        at_ends = np.concatenate([np.full(r[1].numel(), True) for r in rows]
-                                 + [np.full(r[1].numel(), r[4]) for r in state_rows])
-        lbg[np.ix_(~at_ends, [0, N])] = -np.inf  # the fixed end postures need not meet these
-        ubg[np.ix_(~at_ends, [0, N])] = np.inf
+        g, lbg, ubg = node_bounds([(*r, True) for r in rows] + state_rows, N)
         costs = {f"cost:{k}": step * w * c for k, c in {**at["costs"], **state_costs}.items()}
         weight = SIMPSON[0] * (np.r_[h, 0.0] + np.r_[0.0, h])
         node = Stage(
@@ -213,25 +189,12 @@ class HermiteSimpson:
     def bounds(self, layout: Layout, lower, upper, start, goal) -> tuple[np.ndarray, np.ndarray]:
         """Joint bounds on every node and midpoint; start and goal fixed, at rest; everything
         else free."""
-        lo = {b.name: np.full(b.shape, -np.inf) for b in layout.blocks}
-        hi = {b.name: np.full(b.shape, np.inf) for b in layout.blocks}
-        for name in ("q", "qc"):
-            lo[name][:], hi[name][:] = lower, upper
-        lo["q"][0] = hi["q"][0] = start
-        lo["q"][-1] = hi["q"][-1] = goal
-        for arr in (lo, hi):
-            arr["v"][0] = arr["v"][-1] = 0.0
-        return layout.pack(lo), layout.pack(hi)
+        return bounds(layout, lower, upper, start, goal, joints=("q", "qc"))
 
     def initial_guess(self, layout: Layout, start, goal, T: float, nodes=None) -> dict[str, np.ndarray]:
         """Section 4.1.4, as the midpoint rule's: angles interpolated linearly, their constant
         rate, zero torques. The other blocks follow from these in :meth:`complete_guess`."""
-        N = layout.sizes["u"][0]
-        s = np.linspace(0.0, 1.0, N + 1) if nodes is None else np.asarray(nodes, dtype=float)
-        start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-        v = np.tile((goal - start) / T, (N + 1, 1))
-        v[0] = v[-1] = 0.0
-        return {"q": start + s[:, None] * (goal - start), "v": v, "u": np.zeros(layout.sizes["u"])}
+        return linear_guess(layout, start, goal, T, nodes)
 
     def complete_guess(self, layout: Layout, guess: dict, known: dict, p=None, t_nodes=None) -> dict:
         """The blocks this scheme adds, from q and v (the guess's or a known solution's: a
@@ -272,16 +235,13 @@ class HermiteSimpson:
         With both q and v given: q by the cubic Hermite polynomial of (q_i, v_i, q_i+1, v_i+1)
         on each interval (the scheme's own: at the midpoint it is the Hermite formula for qc),
         v by its derivative, the quadratic through v_i, vc, v_i+1 (both exact at the nodes).
-        Without v (the Result passes only the names asked for) q, and any other node block
-        (points), are interpolated linearly. Blocks at the interval starts (u) change linearly
-        to the next start's value and are held over the last interval; midpoint blocks (forces,
-        hinge, foot margins) are held constant over their interval.
+        Without v, q and any other node block (points) are interpolated linearly. Blocks at the
+        interval starts (u) change linearly to the next start's value and are held over the last
+        interval; midpoint blocks (forces, hinge, foot margins) are held constant over their
+        interval.
         """
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        if np.any(t < t_nodes[0] - 1e-12) or np.any(t > t_nodes[-1] + 1e-12):
-            raise ValueError(f"sample times must lie in [{t_nodes[0]:g}, {t_nodes[-1]:g}] s")
+        t, i = sample_times(t, t_nodes)
         N = len(t_nodes) - 1
-        i = np.clip(np.searchsorted(t_nodes, t, side="right") - 1, 0, N - 1)
         h = t_nodes[i + 1] - t_nodes[i]
         x = np.clip((t - t_nodes[i]) / h, 0.0, 1.0)
         out = {}
@@ -298,9 +258,7 @@ class HermiteSimpson:
                 continue
             array = np.asarray(array)
             if grids[name] == NODES:
-                flat = array.reshape(array.shape[0], -1)
-                cols = [np.interp(t, t_nodes, flat[:, j]) for j in range(flat.shape[1])]
-                out[name] = np.stack(cols, axis=-1).reshape((t.size, *array.shape[1:]))
+                out[name] = interpolate(array, t_nodes, t)
             elif grids[name] == STARTS:
                 held = i == N - 1  # the last interval holds its start value
                 share = np.where(held, 0.0, x).reshape((-1,) + (1,) * (array.ndim - 1))

@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ocp.assembly import Block, Layout, Stage
+from ocp.transcriptions.common import bounds, interpolate, linear_guess, node_bounds, sample_times, stack, steps
 
 NODES, INTERVALS = "nodes", "intervals"
 
@@ -45,12 +46,8 @@ class Midpoint:
     def stages(self, form, layout: Layout) -> list[Stage]:
         N, nq = layout.sizes["q"][0] - 1, form.model.nq
         step = form.params["dt"]
-        nodes = form.task.nodes
-        if form.task.grid is None:  # exactly 1, so that the thesis's sums are computed as written
-            h, weight = np.ones(N), np.ones(N + 1)
-        else:
-            h = np.diff(nodes) * N
-            weight = np.concatenate([[h[0]], (h[:-1] + h[1:]) / 2, [h[-1]]])
+        nodes, h = steps(form.task, N)
+        weight = np.concatenate([[h[0]], (h[:-1] + h[1:]) / 2, [h[-1]]])  # all 1 on the uniform grid
         index = layout.unpack(np.arange(layout.n_variables))
 
         # The interval: z = [q_i, q_i+1, v_i, v_i+1, u_i, contact variables_i].
@@ -62,9 +59,7 @@ class Midpoint:
         at = form.interval(qm, vm, am, u, variables, s)
         rows = [("dynamics", at["dynamics"], 0.0, 0.0), ("kinematics", q1 - q0 - vm * dt, 0.0, 0.0)]
         rows += at["constraints"]
-        g = ca.vertcat(*[r[1] for r in rows])
-        lbg = np.concatenate([np.broadcast_to(r[2], r[1].numel()) for r in rows])
-        ubg = np.concatenate([np.broadcast_to(r[3], r[1].numel()) for r in rows])
+        g, lbg, ubg = stack(rows)
         costs = {f"cost:{k}": v * dt for k, v in at["costs"].items()}
         outputs = {**{r[0]: r[1] for r in rows}, **costs, "forces": at["forces"], "modelled": at["modelled"],
                    "reaction": at["reaction"]}
@@ -81,13 +76,7 @@ class Midpoint:
         # The node: z = [q_k, v_k], d = [t_k / T, its quadrature weight].
         q, v, s, w = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("s"), ca.SX.sym("w")
         node_costs, node_rows = form.state(q, v, s)
-        g = ca.vertcat(*[r[1] for r in node_rows]) if node_rows else ca.SX(0, 1)
-        lb = np.concatenate([np.broadcast_to(r[2], r[1].numel()) for r in node_rows]) if node_rows else np.zeros(0)
-        ub = np.concatenate([np.broadcast_to(r[3], r[1].numel()) for r in node_rows]) if node_rows else np.zeros(0)
-        lbg, ubg = lb[:, None].repeat(N + 1, axis=1), ub[:, None].repeat(N + 1, axis=1)
-        at_ends = np.concatenate([np.full(r[1].numel(), r[4]) for r in node_rows]) if node_rows else np.zeros(0, bool)
-        lbg[np.ix_(~at_ends, [0, N])] = -np.inf  # the fixed end postures need not meet these
-        ubg[np.ix_(~at_ends, [0, N])] = np.inf
+        g, lbg, ubg = node_bounds(node_rows, N)
         costs = {f"cost:{k}": v * (step * w) for k, v in node_costs.items()}
         node = Stage(
             name="node", z=ca.vertcat(q, v), p=form.p, d=ca.vertcat(s, w), g=g,
@@ -99,37 +88,15 @@ class Midpoint:
 
     def bounds(self, layout: Layout, lower, upper, start, goal) -> tuple[np.ndarray, np.ndarray]:
         """Joint bounds on every node; start and goal fixed, at rest; everything else free."""
-        lo = {b.name: np.full(b.shape, -np.inf) for b in layout.blocks}
-        hi = {b.name: np.full(b.shape, np.inf) for b in layout.blocks}
-        lo["q"][:], hi["q"][:] = lower, upper
-        lo["q"][0] = hi["q"][0] = start
-        lo["q"][-1] = hi["q"][-1] = goal
-        for arr in (lo, hi):
-            arr["v"][0] = arr["v"][-1] = 0.0
-        return layout.pack(lo), layout.pack(hi)
+        return bounds(layout, lower, upper, start, goal)
 
     def initial_guess(self, layout: Layout, start, goal, T: float, nodes=None) -> dict[str, np.ndarray]:
         """Section 4.1.4: joint angles interpolated linearly, their constant rate, zero torques."""
-        N = layout.sizes["u"][0]
-        s = (np.linspace(0.0, 1.0, N + 1) if nodes is None else np.asarray(nodes))[:, None]
-        start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-        v = np.tile((goal - start) / T, (N + 1, 1))
-        v[0] = v[-1] = 0.0
-        return {"q": start + s * (goal - start), "v": v, "u": np.zeros(layout.sizes["u"])}
+        return linear_guess(layout, start, goal, T, nodes)
 
     def sample(self, values: dict[str, np.ndarray], grids: dict[str, str], t_nodes: np.ndarray, t) -> dict:
         """Values at times ``t``: node blocks interpolated linearly (the rule's straight lines
         between nodes), interval blocks held constant over their interval."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        if np.any(t < t_nodes[0] - 1e-12) or np.any(t > t_nodes[-1] + 1e-12):
-            raise ValueError(f"sample times must lie in [{t_nodes[0]:g}, {t_nodes[-1]:g}] s")
-        interval = np.clip(np.searchsorted(t_nodes, t, side="right") - 1, 0, len(t_nodes) - 2)
-        out = {}
-        for name, array in values.items():
-            if grids[name] == NODES:
-                flat = array.reshape(array.shape[0], -1)
-                cols = [np.interp(t, t_nodes, flat[:, j]) for j in range(flat.shape[1])]
-                out[name] = np.stack(cols, axis=-1).reshape((t.size, *array.shape[1:]))
-            else:
-                out[name] = array[interval]
-        return out
+        t, interval = sample_times(t, t_nodes)
+        return {name: interpolate(array, t_nodes, t) if grids[name] == NODES else array[interval]
+                for name, array in values.items()}

@@ -49,6 +49,7 @@ import casadi as ca
 import numpy as np
 
 from ocp.assembly import Block, Layout, Stage
+from ocp.transcriptions.common import node_bounds
 from ocp.transcriptions.midpoint import INTERVALS, NODES, Midpoint
 
 
@@ -336,13 +337,7 @@ class Multibody(Midpoint):
         node_rows = [("link_angles", th - ca.cumsum(q), 0.0, 0.0, True),
                      ("link_rates", W[2::3] - ca.cumsum(v), 0.0, 0.0, True),
                      ("congruence", ca.vertcat(*congruence), 0.0, 0.0, True)] + list(state_rows)
-        gn = ca.vertcat(*[r[1] for r in node_rows])
-        lb = np.concatenate([np.broadcast_to(r[2], r[1].numel()) for r in node_rows])
-        ub = np.concatenate([np.broadcast_to(r[3], r[1].numel()) for r in node_rows])
-        lbg, ubg = lb[:, None].repeat(N + 1, axis=1), ub[:, None].repeat(N + 1, axis=1)
-        at_ends = np.concatenate([np.full(r[1].numel(), r[4]) for r in node_rows])
-        lbg[np.ix_(~at_ends, [0, N])] = -np.inf
-        ubg[np.ix_(~at_ends, [0, N])] = np.inf
+        gn, lbg, ubg = node_bounds(node_rows, N)
         costs = {f"cost:{k}": val * (step * w) for k, val in node_costs.items()}
         node = Stage(
             name="node", z=ca.vertcat(q, v, X, W), p=form.p, d=ca.vertcat(s, w), g=gn,

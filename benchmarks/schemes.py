@@ -38,12 +38,13 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--N", type=int, default=100)
     parser.add_argument("--tol", type=float, default=1e-3)
+    parser.add_argument("--schemes", nargs="*", default=list(TRANSCRIPTIONS), choices=list(TRANSCRIPTIONS))
     args = parser.parse_args()
     model = robot.humanoid("pinocchio")
     tasks = {name: humanoid_task(name).with_options(N=args.N) for name in TASK_NAMES}
     lines = []
     for name in TASK_NAMES:
-        for scheme in TRANSCRIPTIONS:
+        for scheme in args.schemes:
             problem = Problem(tasks[name], model=model, transcription=scheme)
             times = []
             for _ in range(args.repeats):
@@ -62,7 +63,8 @@ def main() -> int:
     text = "\n".join([
         "## Schemes and fidelity: do the plans follow the dynamics?",
         "",
-        f"`python benchmarks/schemes.py --repeats {args.repeats} --N {args.N} --tol {args.tol:g}` on {date.today()}; "
+        f"`python benchmarks/schemes.py --repeats {args.repeats} --N {args.N} --tol {args.tol:g} --schemes "
+        f"{' '.join(args.schemes)}` on {date.today()}; "
         f"{machine()}.",
         "Pinocchio backend, PS+D, augmented contacts, minimal. Error: each interval re-integrated from its start "
         "state with its torque, the same model and contact law, by CVODES (rtol 1e-8); the largest joint-angle gap "

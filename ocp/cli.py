@@ -215,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     solve.add_argument("--T", type=_positive_float, default=None, help="horizon in seconds (default 5)")
     solve.add_argument("--no-compile", action="store_true", help="evaluate derivatives in casadi's VM instead of compiled C")
     solve.add_argument("--transcription", default="midpoint",
-                       help="the scheme: midpoint (default), multiple_shooting, hermite_simpson")
+                       help="the scheme: midpoint (default), hermite_simpson, multibody")
     solve.add_argument("--refine", type=_positive_float, default=None, metavar="TOL",
                        help="refine the grid until every interval re-integrates within TOL rad")
     solve.add_argument("--max-intervals", type=_positive_int, default=1000, help="most intervals refinement may use")

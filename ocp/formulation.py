@@ -76,18 +76,54 @@ def joint_bounds(model: Model, task: Task) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
+def input_bounds(model: Model, task: Task) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Bounds (lower, upper), each shape (nq,), on the torques ``u`` and the rates ``v``.
+
+    The task's ``u_max``, ``v_max`` and ``actuated`` if it sets them, else the model's (its URDF's
+    effort and velocity limits and the joints that have a motor); a joint without a motor has
+    u = 0 exactly (the bounds fix it: Ipopt then removes it from the problem).
+    """
+    u_max = model.u_max if task.u_max is None else np.asarray(task.u_max, dtype=float)
+    v_max = model.v_max if task.v_max is None else np.asarray(task.v_max, dtype=float)
+    if task.actuated is None:
+        actuated = np.array(model.actuated)
+    else:
+        actuated = np.zeros(model.nq, dtype=bool)
+        actuated[[model.joint_index(name) for name in task.actuated]] = True
+    for label, b in (("u_max", u_max), ("v_max", v_max)):
+        if b.shape != (model.nq,):
+            raise ValueError(f"Task.{label} has {b.size} entries, {model.name} has {model.nq} joints")
+    u_max = np.where(actuated, u_max, 0.0)
+    return {"u": (-u_max, u_max), "v": (-v_max, v_max)}
+
+
+def limit_bounds(layout, lbx: np.ndarray, ubx: np.ndarray, model: Model, task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """The scheme's variable bounds narrowed by :func:`input_bounds` on the blocks ``u`` and ``v``
+    (every row: whatever grid the scheme puts them on); the scheme's own (v = 0 at the ends) stay."""
+    lo, hi = layout.unpack(np.array(lbx, dtype=float)), layout.unpack(np.array(ubx, dtype=float))
+    for name, (lower, upper) in input_bounds(model, task).items():
+        if name in lo:
+            lo[name] = np.maximum(lo[name], lower)
+            hi[name] = np.minimum(hi[name], upper)
+    return layout.pack(lo), layout.pack(hi)
+
+
 def check_task(model: Model, task: Task) -> None:
     """Errors that name what is wrong with a task for this model."""
     lower, upper = joint_bounds(model, task)
+    kinds = model.joint_kinds or ("revolute",) * model.nq
     for label, q in (("start", task.start), ("goal", task.goal)):
         q = np.asarray(q, dtype=float)
         if q.shape != (model.nq,):
             raise ValueError(f"{label} posture has {q.size} angles, {model.name} has {model.nq} joints")
         for j in np.flatnonzero((q < lower - 1e-12) | (q > upper + 1e-12)):
+            scale, unit = (1.0, "m") if kinds[j] == "prismatic" else (180 / np.pi, "deg")
+            name = f" (joint '{model.joint_names[j]}')" if model.joint_names else ""
             raise ValueError(
-                f"{label} posture is out of bounds: q_{j + 1} = {np.degrees(q[j]):.3f} deg is outside "
-                f"[{np.degrees(lower[j]):.1f}, {np.degrees(upper[j]):.1f}] deg"
+                f"{label} posture is out of bounds: q_{j + 1} = {scale * q[j]:.3f} {unit}{name} is outside "
+                f"[{scale * lower[j]:.1f}, {scale * upper[j]:.1f}] {unit}"
             )
+    input_bounds(model, task)  # names an unknown joint in Task.actuated, or limits of the wrong size
     for name in task.contacts:
         model.point_index(name)
     for term in task.terms:

@@ -33,7 +33,16 @@ class Task:
     N, T
         Intervals and horizon (s).
     q_lower, q_upper
-        Joint bounds (rad) replacing the model's, or None to use the model's.
+        Joint bounds (rad, m for a prismatic joint) replacing the model's, or None to use the
+        model's (its URDF's position limits; none for a continuous joint).
+    u_max, v_max
+        Largest |u_j| (N m or N) and |v_j| (rad/s or m/s) per joint, inf for none, replacing the
+        model's (its URDF's effort and velocity limits), or None to use the model's.
+    actuated
+        Names of the joints that have a motor (every other joint's u is fixed to 0, so it adds
+        nothing to any cost), or None for the model's (a URDF joint with effort limit 0 has none).
+        A joint named here whose URDF says it has no motor gets one with no torque limit, unless
+        ``u_max`` gives it one.
     ground
         Whether there is a ground at y = 0 (its penetration is then reported and checked).
     grid
@@ -54,6 +63,9 @@ class Task:
     q_upper: tuple[float, ...] | None = None
     ground: bool = True
     grid: tuple[float, ...] | None = None
+    u_max: tuple[float, ...] | None = None
+    v_max: tuple[float, ...] | None = None
+    actuated: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -68,6 +80,15 @@ class Task:
         for label in ("q_lower", "q_upper"):
             if getattr(self, label) is not None:
                 set_(label, vector(f"Task.{label}", getattr(self, label), len(self.start)))
+        for label in ("u_max", "v_max"):
+            if getattr(self, label) is not None:
+                set_(label, limits(f"Task.{label}", getattr(self, label), len(self.start)))
+        if self.actuated is not None:
+            if isinstance(self.actuated, str) or not all(isinstance(n, str) for n in self.actuated):
+                raise ValueError(f"Task.actuated must be a sequence of joint names, got {self.actuated!r}")
+            if len(set(self.actuated)) != len(tuple(self.actuated)):
+                raise ValueError(f"Task.actuated names a joint twice: {tuple(self.actuated)}")
+            set_("actuated", tuple(self.actuated))
         contacts = tuple(self.contacts)
         if len(set(contacts)) != len(contacts):
             raise ValueError(f"Task.contacts names a point twice: {contacts}")
@@ -155,10 +176,29 @@ class Task:
         values["constraints"] = tuple(term_from_dict(t) for t in data.get("constraints", ()))
         if "contact" in data:
             values["contact"] = ContactModel(**data["contact"])
-        for k in ("start", "goal", "contacts", "q_lower", "q_upper", "grid"):
+        for k in ("start", "goal", "contacts", "q_lower", "q_upper", "grid", "actuated"):
             if values.get(k) is not None:
                 values[k] = tuple(values[k])
+        for k in ("u_max", "v_max"):  # strict JSON keeps "no limit" (inf) as null
+            if values.get(k) is not None:
+                values[k] = tuple(np.inf if x is None else x for x in values[k])
         return cls(**values)
+
+
+def limits(name: str, values, size: int) -> tuple[float, ...]:
+    """``size`` limits, each a number > 0 or inf (no limit)."""
+    try:
+        items = tuple(values)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of numbers, got {values!r}") from None
+    if len(items) != size:
+        raise ValueError(f"{name} has {len(items)} entries, expected {size}")
+    out = []
+    for k, x in enumerate(items):
+        if isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)) or not x > 0:
+            raise ValueError(f"{name}[{k}] must be a number > 0 or inf (no limit), got {x!r}")
+        out.append(float(x))
+    return tuple(out)
 
 
 def check_bounds(label: str, lower: np.ndarray, upper: np.ndarray) -> None:
@@ -168,4 +208,4 @@ def check_bounds(label: str, lower: np.ndarray, upper: np.ndarray) -> None:
                          f"{upper[j]:.4g}")
 
 
-__all__ = ["Task", "check_bounds"]
+__all__ = ["Task", "check_bounds", "limits"]

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 from robot.model import Model
 from robot.params import HumanoidParams
-from robot.urdf import HUMANOID_URDF
+from robot.urdf import EXAMPLES, HUMANOID_URDF
 
 BACKENDS = ("closed_form", "pinocchio", "lagrange")
 
@@ -54,10 +54,11 @@ def _humanoid(backend: str, params: HumanoidParams) -> Model:
 
 
 def load_urdf(path, points=None, gravity=None, name=None) -> Model:
-    """Any planar serial-chain URDF through the Pinocchio backend (see robot.pinocchio_backend)."""
+    """Any planar serial-chain URDF (revolute, continuous and prismatic joints, in any plane)
+    through the Pinocchio backend: see :func:`robot.pinocchio_backend.load_urdf`."""
     from robot import pinocchio_backend
 
     return pinocchio_backend.load_urdf(path, points=points, gravity=gravity, name=name)
 
 
-__all__ = ["BACKENDS", "HUMANOID_URDF", "HumanoidParams", "Model", "humanoid", "load_urdf"]
+__all__ = ["BACKENDS", "EXAMPLES", "HUMANOID_URDF", "HumanoidParams", "Model", "humanoid", "load_urdf"]

@@ -44,7 +44,7 @@ class Model:
         Names of the points whose kinematics ``points``, ``point_velocities`` and
         ``point_jacobian`` give, in column order.
     q_lower, q_upper
-        Joint bounds, rad, shape (nq,).
+        Joint bounds, rad (m for a prismatic joint), shape (nq,); -inf, inf for a continuous joint.
     total_mass
         Sum of the link masses, kg.
     gravity_vector
@@ -65,6 +65,18 @@ class Model:
         The URDF file the model was read from, or None.
     urdf
         The URDF text the model describes (what a saved Result carries to be redrawn), or None.
+        For :func:`robot.load_urdf` it is the user's file as Pinocchio was given it: continuous
+        joints written as revolute and, unless the robot already moves in the x-y plane with
+        (e1, e2) = (x, y), the whole robot turned so that it does.
+    joint_names, joint_kinds
+        Names and kinds (``"revolute"``, ``"continuous"`` or ``"prismatic"``) of the joints, in
+        q's order; None when the backend has none (then joints are called q1 ... qn).
+    u_max
+        Largest |u_j|, N m (N for a prismatic joint), shape (nq,); inf for no limit. Default inf.
+    v_max
+        Largest |v_j|, rad/s (m/s), shape (nq,); inf for no limit. Default inf.
+    actuated
+        Whether each joint has a motor (a joint without one has u_j = 0). Default all.
     """
 
     name: str
@@ -90,8 +102,25 @@ class Model:
     urdf_path: Path | None = None
     urdf: str | None = field(default=None, repr=False)
     extras: dict = field(default_factory=dict, repr=False)
+    joint_names: tuple[str, ...] | None = None
+    joint_kinds: tuple[str, ...] | None = None
+    u_max: np.ndarray | None = None
+    v_max: np.ndarray | None = None
+    actuated: tuple[bool, ...] | None = None
 
     def __post_init__(self) -> None:
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        for label in ("u_max", "v_max"):
+            value = getattr(self, label)
+            value = np.full(self.nq, np.inf) if value is None else np.asarray(value, dtype=float)
+            if value.shape != (self.nq,) or np.any(np.isnan(value)) or np.any(value < 0):
+                raise TypeError(f"{self.name}: {label} must be {self.nq} limits >= 0, got {value}")
+            set_(label, value)
+        set_("actuated", (True,) * self.nq if self.actuated is None else tuple(bool(a) for a in self.actuated))
+        for label in ("joint_names", "joint_kinds", "actuated"):
+            value = getattr(self, label)
+            if value is not None and len(value) != self.nq:
+                raise TypeError(f"{self.name}: {label} has {len(value)} entries for {self.nq} joints")
         for fname, (inputs, outputs) in INTERFACE.items():
             f = getattr(self, fname)
             if tuple(f.name_in()) != inputs or tuple(f.name_out()) != outputs:
@@ -105,6 +134,19 @@ class Model:
     @property
     def n_points(self) -> int:
         return len(self.point_names)
+
+    def joint_label(self, j: int) -> str:
+        """Name of joint j (0-based) for messages: its URDF name, or q<j+1>."""
+        return self.joint_names[j] if self.joint_names else f"q{j + 1}"
+
+    def joint_index(self, name: str) -> int:
+        """Index of the joint called ``name`` in q."""
+        if not self.joint_names:
+            raise ValueError(f"{self.name} ({self.backend} backend) has no joint names; its joints are q1 ... q{self.nq}")
+        try:
+            return self.joint_names.index(name)
+        except ValueError:
+            raise ValueError(f"{self.name} has no joint '{name}'; its joints are {list(self.joint_names)}") from None
 
     def point_index(self, name: str) -> int:
         """Column of the point called ``name`` in ``points`` and friends."""

@@ -5,6 +5,12 @@ and centre-of-mass algorithms are run on ``casadi::SX`` by the compiled extensio
 ``robot._pinocchio_casadi`` (Pinocchio's C++ CasADi backend; the pip wheel has no
 ``pinocchio.casadi``). The extension writes casadi Functions that are loaded here and reduced to
 the plane of motion.
+
+Before that the URDF is put in a form the extension takes as it is: continuous joints become
+revolute ones (Pinocchio's continuous joint has the configuration (cos q, sin q); as revolute it
+has q itself, with the same dynamics), and a robot that moves in another plane than x-y is turned
+by a fixed rotation at its root so that it moves in x-y (:func:`robot.urdf.in_plane_frame`): the
+extension's x and y rows are then the plane coordinates (e1, e2) of :class:`robot.urdf.PlanarChain`.
 """
 
 from __future__ import annotations
@@ -25,7 +31,10 @@ from robot.urdf import (
     check_inertials,
     check_moving_bodies,
     check_planar_chain,
+    continuous_as_revolute,
     humanoid_urdf,
+    in_plane_frame,
+    joint_limits,
     plane_gravity,
     read_urdf,
 )
@@ -59,24 +68,43 @@ def load_urdf(
     Parameters
     ----------
     path
-        URDF file. Every joint must be revolute about one common world axis, each hanging from the
-        previous one.
+        URDF file: a serial chain of revolute, continuous and prismatic joints (fixed joints are
+        merged into the body they hang from) with a fixed base. The revolute axes must be
+        parallel, in the same sense, and the prismatic axes perpendicular to them: that plane of
+        motion is detected, in any orientation.
     points
-        Frame names whose planar kinematics the model exports, in order. Default: every joint.
+        Frame names (links and joints are frames) whose planar kinematics the model exports, in
+        order; any of them can be a contact point of a task. Default: every moving joint.
     gravity
-        Gravity in world coordinates, m/s^2. Default: the world's -z, (0, 0, -9.81), right for
-        joints about x or y (a chain drawn in the y-z or x-z plane); joints about z need it given,
-        e.g. (0, -9.81, 0). It must lie in the plane of motion: a component along the joint axis
-        is an error, and so is a gravity perpendicular to the plane (pass (0, 0, 0) for none).
+        Gravity in world coordinates, m/s^2. Default: the world's -z, (0, 0, -9.81), projected
+        into the plane of motion (right for chains drawn in the x-z or y-z plane); a chain in the
+        x-y plane needs it given, e.g. (0, -9.81, 0). A given gravity must lie in the plane: a
+        component along the joint axis is an error, and so is a gravity perpendicular to the
+        plane (pass (0, 0, 0) for none).
     name
         Model name; defaults to the URDF's robot name.
+
+    Returns
+    -------
+    Model
+        q holds one entry per joint, in chain order: the angle (rad) of a revolute or continuous
+        joint, the displacement (m) of a prismatic one. Positions are in the plane coordinates
+        (e1, e2) of :class:`robot.urdf.PlanarChain` (``model.extras["plane_basis"]``): e2 is the
+        world's +z projected into the plane (the ground model's "up"), e1 = e2 x n, so positive
+        angles turn counterclockwise seen from the tip of the joint axis n; for a chain about +y
+        (x-z plane) that is (e1, e2) = (-x, z). Limits come from the URDF: ``q_lower``,
+        ``q_upper`` its position limits (none for a continuous joint), ``u_max`` its effort
+        limits, ``v_max`` its velocity limits (a velocity limit of 0 counts as none); a joint
+        with effort limit 0 has no motor (``actuated``); a joint without a ``<limit>`` effort
+        has an unbounded motor. Joint damping and friction are not modelled.
 
     Raises
     ------
     FileNotFoundError, ValueError
-        One line naming the file, joint or link: not a URDF, not a planar serial chain, a link
-        with negative or non-finite mass or inertia, a moving link without mass or without
-        inertia about its joint axis, gravity out of the plane, an unknown point.
+        One line naming the file, joint or link: not a URDF, a floating or planar joint, a
+        branching chain, axes that are not planar, limits that cannot be met, a link with
+        negative or non-finite mass or inertia, a moving link without mass or without inertia
+        about its joint axis, gravity out of the plane, an unknown point.
     """
     path = Path(path)
     return _build(read_urdf(path), points, gravity, name, source=f"URDF {path}", urdf_path=path)
@@ -87,9 +115,10 @@ def humanoid(params: HumanoidParams | None = None) -> Model:
     p = params or HumanoidParams()
     default = p == HumanoidParams()
     xml = HUMANOID_URDF.read_text() if default else humanoid_urdf(p)
+    # Its URDF's effort and velocity limits are placeholders: the closed forms have none either.
     return _build(
         xml, p.point_names, (0.0, -p.g, 0.0), "humanoid", source="humanoid URDF",
-        urdf_path=HUMANOID_URDF if default else None, params=p,
+        urdf_path=HUMANOID_URDF if default else None, params=p, limits=False,
     )
 
 
@@ -105,25 +134,38 @@ def default_gravity(chain: PlanarChain, source: str = "URDF") -> np.ndarray:
     return plane_gravity(DEFAULT_GRAVITY, chain, source, default=True)
 
 
-def _build(xml, points, gravity, name, source, urdf_path, params=None) -> Model:
-    check_inertials(xml, source)
+def _parse(xml: str, source: str) -> pin.Model:
     try:
-        model = pin.buildModelFromXML(xml)
+        return pin.buildModelFromXML(xml)
     except (RuntimeError, ValueError) as err:
         raise ValueError(f"Pinocchio cannot parse {source}: {err}") from None
+
+
+def _build(xml, points, gravity, name, source, urdf_path, params=None, limits=True) -> Model:
+    check_inertials(xml, source)
+    joints = joint_limits(xml, source)
+    revolute_xml = continuous_as_revolute(xml)
+    world_chain = check_planar_chain(_parse(revolute_xml, source), source)
+    check_moving_bodies(_parse(revolute_xml, source), world_chain, revolute_xml, source)
+    gravity = default_gravity(world_chain, source) if gravity is None else plane_gravity(gravity, world_chain, source)
+    xml = in_plane_frame(revolute_xml, world_chain)
+    model = _parse(xml, source)
     chain = check_planar_chain(model, source)
-    check_moving_bodies(model, chain, xml, source)
+    assert chain.plane == (0, 1) and chain.axis == 2, "the robot turned into its plane moves in x-y"
     points = tuple(chain.joint_names if points is None else points)
     for frame in points:
         if not model.existFrame(frame):
             raise ValueError(f"{source} has no frame named '{frame}'")
-    gravity = default_gravity(chain, source) if gravity is None else plane_gravity(gravity, chain, source)
+    rotation = np.vstack([world_chain.basis, world_chain.normal])
+    plane_g = rotation @ gravity  # its third entry, along the axis, is zero
+    spec = [joints[n] for n in chain.joint_names]
+    kinds = tuple(j.kind for j in spec)
 
     with tempfile.TemporaryDirectory(prefix="getup-pinocchio-") as tmp:
-        _native().generate(xml, list(points), gravity.tolist(), tmp)
+        _native().generate(xml, list(points), plane_g.tolist(), tmp)
         loaded = {f.stem: ca.Function.load(str(f)) for f in Path(tmp).glob("*.casadi")}
 
-    rows = list(chain.plane)
+    rows = [0, 1]
     q, v, a = (ca.SX.sym(s, model.nq) for s in "qva")
 
     def planar(fname, inputs, names_in, out_name):
@@ -136,10 +178,10 @@ def _build(xml, points, gravity, name, source, urdf_path, params=None) -> Model:
         backend="pinocchio",
         nq=nq,
         point_names=points,
-        q_lower=np.array(model.lowerPositionLimit),
-        q_upper=np.array(model.upperPositionLimit),
+        q_lower=np.array([j.lower for j in spec]),
+        q_upper=np.array([j.upper for j in spec]),
         total_mass=float(sum(inertia.mass for inertia in model.inertias)),
-        gravity_vector=gravity[rows],
+        gravity_vector=plane_g[rows],
         mass_matrix=loaded["mass_matrix"],
         bias=loaded["bias"],
         gravity=loaded["gravity"],
@@ -156,5 +198,10 @@ def _build(xml, points, gravity, name, source, urdf_path, params=None) -> Model:
         params=params,
         urdf_path=urdf_path,
         urdf=xml,
-        extras={"plane": chain.plane, "joint_names": chain.joint_names},
+        extras={"plane_basis": world_chain.basis, "normal": world_chain.normal, "gravity": gravity},
+        joint_names=chain.joint_names,
+        joint_kinds=kinds,
+        u_max=np.array([j.effort if limits and j.actuated else np.inf for j in spec]),
+        v_max=np.array([j.velocity if limits else np.inf for j in spec]),
+        actuated=tuple(j.actuated or not limits for j in spec),
     )

@@ -1,4 +1,10 @@
-"""The humanoid's URDF, generated from its parameters, and checks for planar serial chains.
+"""The humanoid's URDF, generated from its parameters, and what any planar serial chain is checked for.
+
+A planar chain has revolute, continuous and prismatic joints (fixed ones are merged): revolute
+axes parallel, prismatic axes perpendicular to them (:func:`check_planar_chain`). Before Pinocchio
+reads a URDF its joints and limits (:func:`joint_limits`) and inertials (:func:`check_inertials`)
+are checked; continuous joints are handed to it as revolute (:func:`continuous_as_revolute`) and
+the robot is turned so that it moves in the x-y plane (:func:`in_plane_frame`).
 
 The shipped file ``robot/humanoid.urdf`` is the output of :func:`humanoid_urdf` for the default
 :class:`~robot.params.HumanoidParams`; ``python -m robot.urdf`` rewrites it and a test keeps the
@@ -17,6 +23,9 @@ import numpy as np
 from robot.params import HumanoidParams
 
 HUMANOID_URDF = Path(str(resources.files("robot").joinpath("humanoid.urdf")))
+#: Example robots in the x-z plane: ``acrobot.urdf`` (passive shoulder) and ``cartpole.urdf``
+#: (prismatic cart, passive pole).
+EXAMPLES = Path(str(resources.files("robot").joinpath("examples")))
 
 # Drawn widths of the links (m): visual only, no effect on the dynamics.
 _LINK_WIDTH = {"shank": 0.10, "thigh": 0.14, "trunk": 0.26, "upper_arm": 0.08, "forearm": 0.07}
@@ -94,26 +103,245 @@ def humanoid_urdf(params: HumanoidParams | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: Moving joint types of a planar chain; fixed joints are merged into their parent's body.
+MOVING_JOINTS = ("revolute", "continuous", "prismatic")
+
+#: Position limits written for a continuous joint handed to Pinocchio as revolute (never read:
+#: a continuous joint's bounds are -inf, inf).
+_CONTINUOUS_LIMIT = 1e9
+
+
 @dataclass(frozen=True)
+class JointLimits:
+    """A moving joint and the limits its URDF gives.
+
+    Attributes
+    ----------
+    name, kind
+        Joint name and URDF type: ``"revolute"``, ``"continuous"`` or ``"prismatic"``.
+    lower, upper
+        Position limits, rad (revolute) or m (prismatic); -inf and inf for a continuous joint.
+    effort
+        Largest torque (N m) or force (N) of its motor: 0 means the joint has no motor (the URDF
+        convention for a passive joint), inf that the URDF gives no limit.
+    velocity
+        Largest speed, rad/s or m/s; inf when the URDF gives none or writes 0 (exporters write 0
+        for "unknown", and a joint that may not move would be fixed).
+
+    A ``<limit>`` whose lower, upper, effort and velocity are all 0 is read as no limits at all
+    (-inf, inf, inf, inf): it is the placeholder exporters write (example-robot-data's double
+    pendulums have it), not a joint that is locked, unpowered and still.
+    """
+
+    name: str
+    kind: str
+    lower: float
+    upper: float
+    effort: float
+    velocity: float
+
+    @property
+    def actuated(self) -> bool:
+        return self.effort > 0
+
+
+def _limit(joint: ET.Element, key: str, source: str, default: float) -> float:
+    element = joint.find("limit")
+    text = None if element is None else element.get(key)
+    if text is None:
+        return default
+    value = _number(text)
+    if value is None:
+        raise ValueError(f"{source}: joint '{joint.get('name')}' has limit {key}={text!r}, not a finite number")
+    return value
+
+
+def joint_limits(xml: str, source: str = "URDF") -> dict[str, JointLimits]:
+    """The moving joints of a URDF text by name, with their limits, checked before Pinocchio reads it.
+
+    Raises
+    ------
+    ValueError
+        Naming the joint: a type other than revolute, continuous, prismatic or fixed (a floating
+        or planar joint), a revolute or prismatic joint without ``<limit>``, with
+        lower >= upper, or a negative effort or velocity limit.
+    """
+    out = {}
+    for joint in ET.fromstring(xml).findall("joint"):
+        name, kind = joint.get("name"), joint.get("type")
+        if kind == "fixed":
+            continue
+        if kind not in MOVING_JOINTS:
+            raise ValueError(
+                f"{source}: joint '{name}' is {kind}; a planar chain has only revolute, continuous, "
+                "prismatic and fixed joints (its base is fixed: a floating or planar base is not supported)"
+            )
+        if kind != "continuous" and joint.find("limit") is None:
+            raise ValueError(f"{source}: {kind} joint '{name}' has no <limit> (URDF requires lower, upper, "
+                             "effort and velocity for it)")
+        limit = joint.find("limit")
+        values = [_limit(joint, k, source, 0.0) for k in ("lower", "upper", "effort", "velocity")]
+        if limit is not None and {"effort", "velocity"} <= set(limit.attrib) and not any(values):
+            # Every limit 0: the placeholder exporters write (SolidWorks' among them), not a
+            # joint that may not move, has no motor and no speed; read it as no limits at all.
+            out[name] = JointLimits(name, kind, -np.inf, np.inf, np.inf, np.inf)
+            continue
+        if kind == "continuous":
+            lower, upper = -np.inf, np.inf
+        else:
+            lower, upper = _limit(joint, "lower", source, 0.0), _limit(joint, "upper", source, 0.0)
+            if not lower < upper:
+                raise ValueError(
+                    f"{source}: {kind} joint '{name}' has limits lower={lower:g}, upper={upper:g}: it cannot "
+                    "move (a joint that turns without limits is 'continuous', one that never moves 'fixed')"
+                )
+        effort = _limit(joint, "effort", source, np.inf)
+        velocity = _limit(joint, "velocity", source, np.inf)
+        for key, value in (("effort", effort), ("velocity", velocity)):
+            if value < 0:
+                raise ValueError(f"{source}: joint '{name}' has a negative {key} limit {value:g}")
+        out[name] = JointLimits(name, kind, lower, upper, effort, velocity if velocity > 0 else np.inf)
+    _check_serial(xml, source)
+    return out
+
+
+def _check_serial(xml: str, source: str) -> None:
+    """No body (a link with the links fixed to it) carries two moving joints."""
+    parents = _parents(ET.fromstring(xml))
+
+    def body(link):  # the link a chain of fixed joints hangs ``link`` from
+        while link in parents and parents[link][1] == "fixed":
+            link = parents[link][2]
+        return link
+
+    moving: dict[str, list[str]] = {}
+    for child, (joint, kind, parent) in parents.items():
+        if kind != "fixed":
+            moving.setdefault(body(parent), []).append(joint)
+    for link, joints in moving.items():
+        if len(joints) > 1:
+            raise ValueError(
+                f"{source} is not a serial chain: it branches at link '{link}', which carries the moving "
+                f"joints {', '.join(repr(j) for j in joints)} (a planar chain has one joint after another)"
+            )
+
+
+def continuous_as_revolute(xml: str) -> str:
+    """The URDF with every continuous joint written as revolute.
+
+    Pinocchio represents a continuous joint by (cos q, sin q) (nq = 2, nv = 1); as a revolute
+    joint its configuration is the angle q itself, with the same dynamics, so q, v and a keep one
+    entry per joint. The position limits written (+-1e9 rad) are never used.
+    """
+    root = ET.fromstring(xml)
+    changed = False
+    for joint in root.findall("joint"):
+        if joint.get("type") == "continuous":
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
+            limit.set("lower", repr(-_CONTINUOUS_LIMIT))
+            limit.set("upper", repr(_CONTINUOUS_LIMIT))
+            limit.attrib.setdefault("effort", "0")
+            limit.attrib.setdefault("velocity", "0")
+            changed = True
+    return ET.tostring(root, encoding="unicode") + "\n" if changed else xml
+
+
+#: Name of the link :func:`in_plane_frame` adds above the root.
+PLANE_ROOT = "getup_plane_of_motion"
+
+
+def in_plane_frame(xml: str, chain: "PlanarChain") -> str:
+    """The URDF with the whole robot turned so that its plane of motion is the x-y plane.
+
+    A new root link is added with a fixed joint whose rotation takes world coordinates to
+    (e1, e2, n) (``chain.basis`` and ``chain.normal``): in the returned URDF every revolute joint
+    turns about +z and the plane coordinates are the world's x and y. Returns ``xml`` unchanged
+    when the chain already moves in the x-y plane with (e1, e2) = (x, y).
+    """
+    rotation = np.vstack([chain.basis, chain.normal])
+    if np.allclose(rotation, np.eye(3), atol=1e-15):
+        return xml
+    import pinocchio as pin
+
+    root = ET.fromstring(xml)
+    children = {j.find("child").get("link") for j in root.findall("joint") if j.find("child") is not None}
+    roots = [link.get("name") for link in root.findall("link") if link.get("name") not in children]
+    names = {link.get("name") for link in root.findall("link")} | {j.get("name") for j in root.findall("joint")}
+    if len(roots) != 1 or PLANE_ROOT in names:
+        raise ValueError(f"cannot turn the URDF into its plane: root links {roots}")
+    rpy = pin.rpy.matrixToRpy(rotation)
+    joint = ET.Element("joint", {"name": f"{PLANE_ROOT}_joint", "type": "fixed"})
+    ET.SubElement(joint, "parent", {"link": PLANE_ROOT})
+    ET.SubElement(joint, "child", {"link": roots[0]})
+    ET.SubElement(joint, "origin", {"xyz": "0 0 0", "rpy": " ".join(repr(float(x)) for x in rpy)})
+    root.insert(0, joint)
+    root.insert(0, ET.Element("link", {"name": PLANE_ROOT}))
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+@dataclass(frozen=True, eq=False)
 class PlanarChain:
     """What :func:`check_planar_chain` learned about a URDF.
 
     Attributes
     ----------
-    axis
-        Index (0 x, 1 y, 2 z) of the world axis every joint rotates about.
-    plane
-        The two world axes spanning the plane of motion, right-handed about ``axis``.
-    joint_names
-        Names of the actuated joints from the base outwards.
+    normal
+        Unit vector (world coordinates, shape (3,)) every revolute joint turns about, right-handed.
+    basis
+        (2, 3): the plane coordinates' unit vectors e1, e2 in world coordinates, with
+        e1 x e2 = normal, so positive joint angles turn counterclockwise in (e1, e2). e2 is the
+        world's +z projected into the plane (the plane's "up", where the ground model's height is
+        measured), or the world's +y for a plane parallel to x-y; e1 = e2 x normal.
+    joint_names, kinds
+        Names and URDF types (revolute or prismatic) of the moving joints, from the base outwards.
     """
 
-    axis: int
-    plane: tuple[int, int]
+    normal: np.ndarray
+    basis: np.ndarray
     joint_names: tuple[str, ...]
+    kinds: tuple[str, ...]
+
+    @property
+    def axis(self) -> int | None:
+        """Index (0 x, 1 y, 2 z) of the world axis ``normal`` is, or None for another direction."""
+        k = int(np.argmax(np.abs(self.normal)))
+        return k if np.isclose(self.normal[k], 1.0, atol=1e-12) else None
+
+    @property
+    def plane(self) -> tuple[int, int] | None:
+        """The world axes (e1, e2) are, as indices, when both are world axes (+), else None."""
+        rows = tuple(int(np.argmax(np.abs(e))) for e in self.basis)
+        ok = all(np.isclose(e[k], 1.0, atol=1e-12) for e, k in zip(self.basis, rows))
+        return rows if ok else None
+
+    def name(self) -> str:
+        """The plane as its two coordinate directions, e.g. ``(-x, z)``."""
+        return f"({_direction(self.basis[0])}, {_direction(self.basis[1])})"
 
 
-_PLANES = {0: (1, 2), 1: (2, 0), 2: (0, 1)}
+def _direction(w: np.ndarray) -> str:
+    """A world direction as ``x``, ``-z`` or a rounded vector."""
+    k = int(np.argmax(np.abs(w)))
+    if np.isclose(abs(w[k]), 1.0, atol=1e-9):
+        return ("-" if w[k] < 0 else "") + "xyz"[k]
+    return "(" + ", ".join(f"{x:.6g}" for x in np.round(w, 6) + 0.0) + ")"
+
+
+def plane_basis(normal: np.ndarray) -> np.ndarray:
+    """(2, 3) unit vectors e1, e2 of the plane with unit ``normal``: e2 the world's +z projected
+    into it (+y for a plane parallel to x-y), e1 = e2 x normal (see :class:`PlanarChain`)."""
+    for up in (np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])):
+        e2 = up - (up @ normal) * normal
+        if np.linalg.norm(e2) > 1e-6:
+            e2 = e2 / np.linalg.norm(e2)
+            e2[np.abs(e2) < 1e-15] = 0.0
+            e1 = np.cross(e2, normal)
+            e1[np.abs(e1) < 1e-15] = 0.0
+            return np.vstack([e1, e2])
+    raise AssertionError("unreachable: a unit normal is not parallel to both z and y")
 
 
 def example_robot_urdf(description: str, filename: str) -> Path:
@@ -222,12 +450,14 @@ def _number(text: str | None) -> float | None:
 
 
 def check_moving_bodies(model, chain: PlanarChain, xml: str, source: str = "URDF") -> None:
-    """Check that every moving body of a Pinocchio model has mass and inertia about its joint.
+    """Check that every moving body of a Pinocchio model has mass and, on a revolute joint,
+    inertia about its joint.
 
     Pinocchio merges links attached by fixed joints into the body of the joint they hang from,
     so a massless link fixed to a massive one (a frame for a contact point) is fine; but a body
-    ``model.inertias[j]`` (j >= 1) with no mass, or with no rotational inertia about its joint's
-    axis, makes the mass matrix singular and the forward dynamics infinite.
+    ``model.inertias[j]`` (j >= 1) with no mass, or on a revolute joint with no rotational
+    inertia about the joint's axis, makes the mass matrix singular and the forward dynamics
+    infinite.
 
     Raises
     ------
@@ -242,7 +472,7 @@ def check_moving_bodies(model, chain: PlanarChain, xml: str, source: str = "URDF
             children.setdefault(parent, []).append(child)
     with_inertial = {link.get("name") for link in root.findall("link") if link.find("inertial") is not None}
     child_of = {joint: child for child, (joint, _, _) in parents.items()}
-    axis_name = "xyz"[chain.axis]
+    axis_name = _direction(chain.normal)
     for j in range(1, model.njoints):
         joint = model.names[j]
         link = child_of.get(joint, "?")
@@ -261,12 +491,9 @@ def check_moving_bodies(model, chain: PlanarChain, xml: str, source: str = "URDF
             raise ValueError(
                 f"{source}: {reason}; a moving link needs mass > 0, else the mass matrix is singular"
             )
-        joint_model = model.joints[j]
-        kind = joint_model.shortname()
-        if kind == "JointModelRevoluteUnaligned":
-            local_axis = np.asarray(joint_model.extract().axis, dtype=float).ravel()
-        else:
-            local_axis = np.eye(3)["XYZ".index(kind[-1])]
+        kind, local_axis = _joint_axis(model.joints[j])
+        if kind == "prismatic":
+            continue  # its mass alone resists sliding
         rotational = np.asarray(inertia.matrix())[3:, 3:]
         about_axis = float(local_axis @ rotational @ local_axis)
         if not about_axis > 1e-12 * float(np.trace(rotational)):
@@ -286,17 +513,20 @@ def _vector(g) -> str:
 
 
 def plane_gravity(gravity, chain: PlanarChain, source: str = "URDF", default: bool = False) -> np.ndarray:
-    """Gravity (world coordinates) checked to lie in the chain's plane of motion.
+    """Gravity (world coordinates, m/s^2, shape (3,)) in the chain's plane of motion.
 
-    Returns the 3-vector with its (round-off) component along the joint axis removed; the
-    model's 2-D gravity is its entries ``chain.plane``. Zero gravity, given explicitly, is allowed.
+    The default gravity (the world's -z, ``default=True``) is projected into the plane: for a
+    tilted plane only its in-plane part acts on the chain (the joints carry the rest). A gravity
+    the caller gives must lie in the plane: a component along the joint axis is an error rather
+    than dropped silently. Zero gravity, given explicitly, is allowed. The model's 2-D gravity is
+    ``chain.basis @ g``.
 
     Raises
     ------
     ValueError
         If gravity is not 3 finite numbers, is perpendicular to the plane of motion (its
-        projection there is zero: it would be lost silently), or has a component along the joint
-        axis (out of the plane).
+        projection there is zero: it would be lost silently), or (given) has a component along
+        the joint axis.
     """
     g = np.asarray(gravity, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
@@ -304,37 +534,48 @@ def plane_gravity(gravity, chain: PlanarChain, source: str = "URDF", default: bo
     norm = float(np.linalg.norm(g))
     if norm == 0.0 and not default:
         return np.zeros(3)
-    axis = "xyz"[chain.axis]
-    plane = f"({', '.join('xyz'[k] for k in chain.plane)})"
-    in_plane = float(np.linalg.norm(g[list(chain.plane)]))
-    example = np.zeros(3)
-    example[chain.plane[1]] = -9.81
-    if in_plane <= 1e-9 * norm:
+    axis, plane = _direction(chain.normal), chain.name()
+    along = float(g @ chain.normal)
+    projection = g - along * chain.normal
+    projection[np.abs(projection) < 1e-12 * norm] = 0.0
+    if np.linalg.norm(projection) <= 1e-9 * norm:
         which = "the default gravity" if default else "gravity"
+        example = -9.81 * chain.basis[1]
         raise ValueError(
             f"{source}: {which} {_vector(g)} is perpendicular to the plane of motion {plane} of "
             f"its joints about {axis}; pass gravity= in that plane, e.g. gravity={_vector(example)}, "
             "or gravity=(0, 0, 0) for none"
         )
-    if abs(g[chain.axis]) > 1e-9 * norm:
-        projection = g.copy()
-        projection[chain.axis] = 0.0
+    if abs(along) > 1e-9 * norm and not default:
         raise ValueError(
-            f"{source}: gravity {_vector(g)} has a component {g[chain.axis]:g} along the joint axis "
+            f"{source}: gravity {_vector(g)} has a component {along:g} along the joint axis "
             f"{axis}, out of the plane of motion {plane}; pass gravity= in that plane, e.g. its "
             f"projection gravity={_vector(projection)}"
         )
-    g = g.copy()
-    g[chain.axis] = 0.0
-    return g
+    return projection
+
+
+def _joint_axis(joint) -> tuple[str, np.ndarray]:
+    """("revolute" | "prismatic" | other shortname, axis in the joint's frame) of a Pinocchio joint."""
+    kind = joint.shortname()
+    if kind in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+        return "revolute", np.eye(3)["XYZ".index(kind[-1])]
+    if kind in ("JointModelPX", "JointModelPY", "JointModelPZ"):
+        return "prismatic", np.eye(3)["XYZ".index(kind[-1])]
+    if kind in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"):
+        axis = np.asarray(joint.extract().axis, dtype=float).ravel()
+        return ("revolute" if "Revolute" in kind else "prismatic"), axis / np.linalg.norm(axis)
+    return kind, np.zeros(3)
 
 
 def check_planar_chain(model, source: str = "URDF") -> PlanarChain:
-    """Check that a numeric Pinocchio model is a planar serial chain of revolute joints.
+    """Check that a numeric Pinocchio model is a planar serial chain of revolute and prismatic joints.
 
-    Planar means every joint axis is parallel to one world axis; serial means each joint's parent
-    is the previous joint. Offsets along the common axis are allowed: they do not change the
-    planar motion.
+    Planar means every revolute joint turns about one direction n (any direction, the same
+    sense) and every prismatic joint slides perpendicular to it; serial means each joint's
+    parent is the previous joint (links fixed to a body may branch off: they are merged). Offsets
+    along n are allowed: they do not change the planar motion. A chain of prismatic joints only
+    moves in the plane of its first two axes, or, with one axis, in the vertical plane through it.
 
     Raises
     ------
@@ -342,27 +583,19 @@ def check_planar_chain(model, source: str = "URDF") -> PlanarChain:
         Naming the first joint that breaks the rule.
     """
     if model.njoints < 2:
-        raise ValueError(f"{source} has no actuated joints")
-    axis = None
-    names = []
+        raise ValueError(f"{source} has no moving joints")
+    names, kinds, axes = [], [], []
     for j in range(1, model.njoints):
         joint, name = model.joints[j], model.names[j]
-        kind = joint.shortname()
-        if joint.nq != 1 or joint.nv != 1:
+        kind, local_axis = _joint_axis(joint)
+        if kind not in ("revolute", "prismatic") or joint.nq != 1 or joint.nv != 1:
             raise ValueError(
-                f"{source} is not a planar serial chain: joint '{name}' ({kind}) has nq={joint.nq}, "
-                f"nv={joint.nv}; only 1-DoF revolute joints are supported (a 'continuous' joint must "
-                "be written as 'revolute' with limits)"
+                f"{source} is not a planar serial chain: joint '{name}' ({joint.shortname()}, nq={joint.nq}, "
+                f"nv={joint.nv}) is neither revolute, continuous nor prismatic"
             )
-        if kind in ("JointModelRX", "JointModelRY", "JointModelRZ"):
-            local_axis = np.eye(3)["XYZ".index(kind[-1])]
-        elif kind == "JointModelRevoluteUnaligned":
-            local_axis = np.asarray(joint.extract().axis, dtype=float).ravel()
-        else:
-            raise ValueError(f"{source} is not a planar serial chain: joint '{name}' is {kind}, not revolute")
         if model.parents[j] != j - 1:
             raise ValueError(
-                f"{source} is not a serial chain: joint '{name}' hangs from joint "
+                f"{source} is not a serial chain: it branches at joint '{name}', which hangs from "
                 f"'{model.names[model.parents[j]]}', not from '{model.names[j - 1]}'"
             )
         # World direction of this joint's axis at q = 0 (the rotations compose along the chain).
@@ -371,27 +604,43 @@ def check_planar_chain(model, source: str = "URDF") -> PlanarChain:
         while k > 0:
             rotation = model.jointPlacements[k].rotation @ rotation
             k = model.parents[k]
-        world_axis = rotation @ local_axis
-        dominant = int(np.argmax(np.abs(world_axis)))
-        if not np.allclose(np.abs(world_axis), np.eye(3)[dominant], atol=1e-9):
-            raise ValueError(
-                f"{source} is not planar: joint '{name}' rotates about {np.round(world_axis, 6)}, "
-                "not about a world axis"
-            )
-        if axis is None:
-            axis = dominant
-        elif dominant != axis:
-            raise ValueError(
-                f"{source} is not planar: joint '{name}' rotates about world axis {'xyz'[dominant]}, "
-                f"the joints before it about {'xyz'[axis]}"
-            )
-        if world_axis[dominant] < 0:
-            raise ValueError(
-                f"{source}: joint '{name}' rotates about -{'xyz'[dominant]}; flip its axis so that "
-                "all joint angles share one sign convention"
-            )
         names.append(name)
-    return PlanarChain(axis=axis, plane=_PLANES[axis], joint_names=tuple(names))
+        kinds.append(kind)
+        axes.append(rotation @ local_axis)
+    revolute = [w for w, kind in zip(axes, kinds) if kind == "revolute"]
+    if revolute:
+        normal = revolute[0]
+    else:  # prismatic joints only: the plane of their axes (or the vertical plane of one axis)
+        crosses = [np.cross(axes[0], w) for w in axes[1:]] + [np.cross(axes[0], [0.0, 0.0, 1.0]),
+                                                              np.cross(axes[0], [0.0, 1.0, 0.0])]
+        normal = next(c for c in crosses if np.linalg.norm(c) > 1e-6)
+    normal = normal / np.linalg.norm(normal)
+    normal[np.abs(normal) < 1e-15] = 0.0
+    first = names[kinds.index("revolute")] if revolute else None
+    for name, kind, w in zip(names, kinds, axes):
+        if kind == "revolute" and not np.allclose(w, normal, atol=1e-9):
+            if np.allclose(w, -normal, atol=1e-9):
+                raise ValueError(
+                    f"{source}: joint '{name}' rotates about {_direction(w)}, joint '{first}' about "
+                    f"{_direction(normal)}; flip its axis so that all joint angles share one sign convention"
+                )
+            raise ValueError(
+                f"{source} is not planar: joint '{name}' rotates about {_direction(w)}, joint '{first}' "
+                f"before it about {_direction(normal)}"
+            )
+        if kind == "prismatic" and abs(float(w @ normal)) > 1e-9:
+            raise ValueError(
+                f"{source} is not planar: prismatic joint '{name}' slides along {_direction(w)}, out of "
+                f"the plane perpendicular to {_direction(normal)}"
+                + (f" that joint '{first}' turns in" if first else "")
+            )
+    sliding = [w for w, kind in zip(axes, kinds) if kind == "prismatic"]
+    for i in range(1, len(sliding)):
+        if np.linalg.norm(np.cross(sliding[0], sliding[i])) < 1e-9:
+            name = [n for n, kind in zip(names, kinds) if kind == "prismatic"][i]
+            raise ValueError(f"{source}: prismatic joint '{name}' slides along the same line as an earlier one "
+                             "(the mass matrix would be singular)")
+    return PlanarChain(normal=normal, basis=plane_basis(normal), joint_names=tuple(names), kinds=tuple(kinds))
 
 
 if __name__ == "__main__":

@@ -46,7 +46,9 @@ def test_custom_params_reach_both_backends():
 
 def test_double_pendulum_against_numeric_pinocchio(double_pendulum_urdf, rng):
     model = robot.load_urdf(double_pendulum_urdf, points=["link3"])
-    assert model.nq == 2 and model.extras["plane"] == (1, 2)
+    # Joints about +x: the plane coordinates are (y, z), z up.
+    assert model.nq == 2
+    np.testing.assert_array_equal(model.extras["plane_basis"], [[0, 1, 0], [0, 0, 1]])
     np.testing.assert_allclose(model.gravity_vector, [0.0, -9.81])
     ref = numeric_model(double_pendulum_urdf.read_text(), (0.0, 0.0, -9.81))
     data = ref.createData()
@@ -108,7 +110,8 @@ def inertial(mass="1", com="0 0 0", ixx="1", iyy="1", izz="1"):
 
 def test_a_valid_chain_loads(tmp_path):
     model = robot.load_urdf(write_chain(tmp_path), gravity=G_XY)
-    assert model.nq == 2 and model.extras["plane"] == (0, 1)
+    assert model.nq == 2
+    np.testing.assert_array_equal(model.extras["plane_basis"], [[1, 0, 0], [0, 1, 0]])
     np.testing.assert_allclose(model.gravity_vector, [0.0, -9.81])
 
 
@@ -171,12 +174,13 @@ def test_a_urdf_with_a_byte_order_mark_loads(tmp_path):
 @pytest.mark.parametrize(
     "change, message",
     [
-        ({"axis2": "0 1 0"}, "not planar: joint 'j2' rotates about world axis y"),
-        ({"axis2": "0 0.6 0.8"}, "not planar: joint 'j2' rotates about"),
-        ({"axis2": "0 0 -1"}, "rotates about -z"),
-        ({"parent2": "base"}, "not a serial chain: joint 'j2' hangs from"),
-        ({"type1": "prismatic"}, "joint 'j1' is JointModelPZ, not revolute"),
-        ({"type1": "continuous"}, "joint 'j1' .* has nq=2"),
+        ({"axis2": "0 1 0"}, "not planar: joint 'j2' rotates about y, joint 'j1' before it about z"),
+        ({"axis2": "0 0.6 0.8"}, r"not planar: joint 'j2' rotates about \(0, 0.6, 0.8\)"),
+        ({"axis2": "0 0 -1"}, "joint 'j2' rotates about -z, joint 'j1' about z; flip its axis"),
+        ({"parent2": "base"}, "not a serial chain: it branches at link 'base', which carries the moving joints 'j1', 'j2'"),
+        ({"type1": "prismatic"}, "not planar: prismatic joint 'j1' slides along z, out of the plane perpendicular to z"),
+        ({"type1": "floating"}, "joint 'j1' is floating; a planar chain has only revolute, continuous, prismatic"),
+        ({"type1": "planar"}, "joint 'j1' is planar; a planar chain has only"),
     ],
 )
 def test_not_a_planar_serial_chain(tmp_path, change, message):
@@ -230,9 +234,9 @@ def pendulum_urdf(tmp_path):
 
 def test_xz_pendulum_falls_along_world_minus_z(pendulum_urdf):
     model = robot.load_urdf(pendulum_urdf)
-    # Plane coordinates are (z, x) (right-handed about y): world -z is (-9.81, 0) there.
-    assert model.extras["plane"] == (2, 0)
-    np.testing.assert_allclose(model.gravity_vector, [-9.81, 0.0])
+    # Plane coordinates are (-x, z) (right-handed about y, z up): world -z is (0, -9.81) there.
+    np.testing.assert_array_equal(model.extras["plane_basis"], [[-1, 0, 0], [0, 0, 1]])
+    np.testing.assert_allclose(model.gravity_vector, [0.0, -9.81])
     # Hanging straight down: no gravity torque.
     assert float(model.gravity([0.0])) == pytest.approx(0.0, abs=1e-12)
     # Rotated by +pi/2 about +y the bob is at (-L, 0, 0); gravity's torque about +y is
@@ -249,7 +253,7 @@ def test_xz_pendulum_falls_along_world_minus_z(pendulum_urdf):
 
 def test_given_gravity_in_the_plane_is_used(pendulum_urdf):
     model = robot.load_urdf(pendulum_urdf, gravity=(-3.0, 0.0, -4.0))
-    np.testing.assert_allclose(model.gravity_vector, [-4.0, -3.0])
+    np.testing.assert_allclose(model.gravity_vector, [3.0, -4.0])
     assert float(model.gravity([0.0])) == pytest.approx(-M * 3.0 * L)
 
 
@@ -269,7 +273,7 @@ def test_default_gravity_perpendicular_to_the_plane(tmp_path):
 
 def test_given_gravity_perpendicular_to_the_plane(pendulum_urdf):
     with pytest.raises(ValueError, match=(
-        r"pendulum.urdf: gravity \(0, -9.81, 0\) is perpendicular to the plane of motion \(z, x\) "
+        r"pendulum.urdf: gravity \(0, -9.81, 0\) is perpendicular to the plane of motion \(-x, z\) "
         r"of its joints about y; pass gravity="
     )):
         robot.load_urdf(pendulum_urdf, gravity=(0.0, -9.81, 0.0))
@@ -278,7 +282,7 @@ def test_given_gravity_perpendicular_to_the_plane(pendulum_urdf):
 def test_gravity_along_the_joint_axis(pendulum_urdf):
     with pytest.raises(ValueError, match=(
         r"pendulum.urdf: gravity \(1, -2, -9.81\) has a component -2 along the joint axis y, out of "
-        r"the plane of motion \(z, x\); pass gravity= in that plane, e.g. its projection "
+        r"the plane of motion \(-x, z\); pass gravity= in that plane, e.g. its projection "
         r"gravity=\(1, 0, -9.81\)"
     )):
         robot.load_urdf(pendulum_urdf, gravity=(1.0, -2.0, -9.81))

@@ -1,7 +1,9 @@
 """meshcat animations of a Result: live in a browser, or as one self-contained offline HTML page.
 
-The humanoid is drawn by Pinocchio's ``MeshcatVisualizer`` from the URDF's visual boxes, with the
-ground and one arrow per active contact whose length follows the contact force. Both outputs
+The robot is drawn by Pinocchio's ``MeshcatVisualizer`` from the visuals of the URDF the Result
+carries (any planar chain: that URDF moves in the x-y plane, see :func:`robot.urdf.in_plane_frame`),
+with the ground when the task has one and one arrow per active contact whose length follows the
+contact force; the camera frames the humanoid as the thesis does, any other robot by its points. Both outputs
 carry the same meshcat animation (real time, looping): :func:`show` sends it to a meshcat server,
 :func:`export_html` records the same commands and embeds them, with meshcat's viewer, in a page.
 """
@@ -50,6 +52,22 @@ def _urdf_text(result) -> str:
     raise ValueError(f"the Result of {result.task} carries no URDF to draw its robot with")
 
 
+def _package_dirs() -> list[str]:
+    """Where ``package://`` meshes are looked for: ROS_PACKAGE_PATH, then the share folder of the
+    pip-installed robotpkg/cmeel packages (example-robot-data's robots are there)."""
+    import os
+    from importlib import metadata
+
+    dirs = [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
+    try:
+        share = Path(str(metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share")))
+    except metadata.PackageNotFoundError:
+        share = None
+    if share is not None and share.is_dir():
+        dirs.append(str(share))
+    return dirs
+
+
 def _resample(result, fps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Joint angles at ``fps`` frames per second, and the contact forces and points there, by
     the transcription's own interpolation."""
@@ -72,6 +90,15 @@ def _arrow(point: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, float]:
     return T, length
 
 
+def _framing(result) -> tuple[np.ndarray, float]:
+    """Camera target (plane coordinates, m) and distance (m): the humanoid's fixed framing, any
+    other robot's box around every point it passes through."""
+    if (result.model or {}).get("name", "humanoid") == "humanoid" or not result.points.size:
+        return np.array([0.0, 0.6]), 2.4
+    low, high = result.points.min(axis=(0, 2)), result.points.max(axis=(0, 2))
+    return (low + high) / 2, max(2.4, 1.4 * float(np.max(high - low)))
+
+
 def _draw(vis, result, fps: int) -> None:
     """Scene and animation of ``result`` on meshcat visualizer ``vis``."""
     import meshcat.geometry as g
@@ -84,7 +111,12 @@ def _draw(vis, result, fps: int) -> None:
     with tempfile.TemporaryDirectory(prefix="getup-urdf-") as tmp:
         urdf = Path(tmp, "robot.urdf")
         urdf.write_text(_urdf_text(result))
-        model, _, visual_model = pin.buildModelsFromUrdf(str(urdf), geometry_types=kinds)
+        dirs = _package_dirs()
+        try:
+            model, _, visual_model = pin.buildModelsFromUrdf(str(urdf), package_dirs=dirs, geometry_types=kinds)
+        except ValueError as err:  # a mesh of a package we do not know
+            raise ValueError(f"cannot draw the robot of {result.task}: {err} (looked in {dirs}; add the folder "
+                             "that holds its package to ROS_PACKAGE_PATH)") from None
     if model.nq != result.q.shape[1]:
         raise ValueError(f"the Result's URDF has {model.nq} joints but its motion {result.q.shape[1]}")
     # The robot moves in the x-y plane with y up; meshcat's world has z up.
@@ -92,8 +124,9 @@ def _draw(vis, result, fps: int) -> None:
     viz = MeshcatVisualizer(model, visual_model, visual_model)
     viz.initViewer(viewer=vis, loadModel=False)
     viz.loadViewerModel(rootNodeName=f"{ROOT}/humanoid")
-    vis[f"{ROOT}/ground"].set_object(g.Box([8.0, 0.02, 1.0]), g.MeshLambertMaterial(color=0x888888, opacity=0.6))
-    vis[f"{ROOT}/ground"].set_transform(tf.translation_matrix([0.0, -0.011, 0.0]))
+    if getattr(result.definition, "ground", True):
+        vis[f"{ROOT}/ground"].set_object(g.Box([8.0, 0.02, 1.0]), g.MeshLambertMaterial(color=0x888888, opacity=0.6))
+        vis[f"{ROOT}/ground"].set_transform(tf.translation_matrix([0.0, -0.011, 0.0]))
     active = [result.point_names.index(n) for n in result.active]
     for k in active:
         vis[f"{ROOT}/forces/{result.point_names[k]}"].set_object(
@@ -115,8 +148,9 @@ def _draw(vis, result, fps: int) -> None:
                 node.set_property("scale", "vector3", [1.0, length, 1.0])
     vis.set_animation(anim, play=True, repetitions=1000)
     # Look at the plane of motion from the side (meshcat's camera frame is y-up, z towards us).
-    vis["/Cameras/default"].set_transform(tf.translation_matrix([0.0, 0.0, 0.6]))
-    vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, 0.0, 2.4])
+    target, distance = _framing(result)
+    vis["/Cameras/default"].set_transform(tf.translation_matrix([target[0], 0.0, target[1]]))
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, 0.0, distance])
     vis["/Grid"].set_property("visible", False)
     vis["/Axes"].set_property("visible", False)
 

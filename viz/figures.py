@@ -1,7 +1,10 @@
 """matplotlib figures of the thesis's kinds, drawn from a :class:`ocp.result.Result`.
 
 Every function takes a Result (plain arrays) and returns a matplotlib Figure; nothing here looks
-at solver internals. Angles are shown in degrees, as in the thesis.
+at solver internals. Angles are shown in degrees, as in the thesis; the positions of prismatic
+joints in metres, on an axis of their own. Any planar chain is drawn: its joints are read from
+the URDF the Result carries, and :func:`figures_for` leaves out the humanoid's own figures (heel,
+hand) for a robot that has no foot constraint or hand.
 """
 
 from __future__ import annotations
@@ -17,6 +20,46 @@ from viz import failure_mark
 
 JOINTS = ("ankle", "knee", "hip", "shoulder", "elbow")
 FRAME_PERIOD = 0.71  # s between stick figures, as in Figures 4.3, 4.8, 4.13 and 4.18
+FRAMES = 5  # intervals between stick figures at least, for a motion shorter than FRAMES * FRAME_PERIOD
+
+
+def joints(result) -> tuple[list[str], list[str]]:
+    """Names and kinds ("revolute" or "prismatic") of a Result's joints: the humanoid's thesis
+    names, else those of the URDF it carries, else q1 ... qn (all revolute)."""
+    nq = result.q.shape[1]
+    model = result.model or {}
+    if model.get("name", "humanoid") == "humanoid" and nq == len(JOINTS):
+        return list(JOINTS), ["revolute"] * nq
+    if model.get("urdf"):
+        import pinocchio as pin
+
+        from robot.urdf import check_planar_chain
+
+        chain = check_planar_chain(pin.buildModelFromXML(model["urdf"]), f"URDF of {result.task}")
+        if len(chain.joint_names) == nq:
+            return list(chain.joint_names), list(chain.kinds)
+    return [f"q{j + 1}" for j in range(nq)], ["revolute"] * nq
+
+
+def _plot_joints(ax, t, values, names, kinds, units, **style) -> list:
+    """Each joint's ``values`` (len(t), nq) against ``t``: revolute ones on ``ax`` in degrees,
+    prismatic ones on a twin axis in their own unit; ``units`` are the (angle, length) labels."""
+    lines, twin = [], None
+    prismatic = [j for j, kind in enumerate(kinds) if kind == "prismatic"]
+    if prismatic:
+        twin = getattr(ax, "_getup_twin", None) or ax.twinx()
+        ax._getup_twin = twin
+        twin.set_ylabel(units[1])
+    ax.set_ylabel(units[0])
+    colors = style.pop("colors", {})
+    for j, name in enumerate(names):
+        kwargs = dict(style, **({"color": colors[name]} if name in colors else {}))
+        if j in prismatic:
+            line, = twin.plot(t, values[:, j], label=f"{name} (right)", **kwargs)
+        else:
+            line, = ax.plot(t, np.degrees(values[:, j]), label=name, **kwargs)
+        lines.append(line)
+    return lines
 
 
 def _frames(result, period: float) -> np.ndarray:
@@ -45,24 +88,34 @@ def _stick(ax, points: np.ndarray, offset: float, color: str, alpha: float = 1.0
         ax.plot(x[k], y[k], "o", ms=6, mfc="none", mec="k", alpha=alpha)
 
 
-def filmstrip(result, period: float = FRAME_PERIOD, compare=None, labels=("result", "reference")):
+def filmstrip(result, period: float | None = None, compare=None, labels=("result", "reference")):
     """Stick figures every ``period`` seconds side by side (Figures 4.3 ...); with ``compare``,
-    a second Result drawn behind in another colour (Figures 5.1, 5.3, 5.5, 5.7)."""
+    a second Result drawn behind in another colour (Figures 5.1, 5.3, 5.5, 5.7).
+
+    ``period`` defaults to the thesis's 0.71 s, or T / 5 for a motion shorter than five of them
+    (so that it still shows six figures). The ground (height 0) is drawn when the task has one."""
+    if period is None:
+        T = float(result.t[-1])
+        period = FRAME_PERIOD if T >= FRAMES * FRAME_PERIOD else T / FRAMES
     frames = _frames(result, period)
     span = np.ptp(result.points[:, 0, :]) if result.points.size else 1.0
     spacing = max(1.6, span + 0.4)
     fig, ax = plt.subplots(figsize=(1.6 * len(frames) + 1, 3.2))
     active = [result.point_names.index(n) for n in result.active]
+    ground = getattr(result.definition, "ground", True)
     for j, i in enumerate(frames):
         offset = j * spacing
         if compare is not None:
             k = int(np.argmin(np.abs(compare.t - result.t[i])))
             _stick(ax, compare.points[k], offset, "tab:red", alpha=0.45)
         _stick(ax, result.points[i], offset, "tab:blue", contacts=active)
-        ax.text(offset, -0.12, f"{result.t[i]:.2f} s", ha="center", va="top", fontsize=8)
-    ax.axhline(0.0, color="0.3", lw=1)
+        below = -0.12 if ground else result.points[i, 1, :].min() - 0.12  # under the figure
+        ax.text(offset, below, f"{result.t[i]:.2f} s", ha="center", va="top", fontsize=8)
+    if ground:
+        ax.axhline(0.0, color="0.3", lw=1)
     ax.set_aspect("equal")
-    ax.set_ylim(-0.25, max(1.6, result.points[:, 1, :].max() + 0.1))
+    low = min(0.0, result.points[:, 1, :].min()) if result.points.size else 0.0
+    ax.set_ylim(low - 0.25, max(low + 1.6, result.points[:, 1, :].max() + 0.1))
     ax.set_xticks([])
     ax.set_ylabel("height (m)")
     title = f"{result.task}: {period:g} s per frame"
@@ -74,20 +127,20 @@ def filmstrip(result, period: float = FRAME_PERIOD, compare=None, labels=("resul
 
 
 def states_and_inputs(result):
-    """Joint angles, velocities and torques against time (Figure 4.4)."""
+    """Joint angles, velocities and torques against time (Figure 4.4); prismatic joints'
+    positions (m), rates (m/s) and forces (N) on the right-hand axes."""
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     fine = np.linspace(result.t[0], result.t[-1], 20 * (len(result.t) - 1) + 1)
     u = result.sample(fine, names=("u",))["u"]  # as the scheme holds or ramps it between nodes
-    names = JOINTS[: result.q.shape[1]] if result.q.shape[1] <= len(JOINTS) else [f"q{j + 1}" for j in range(result.q.shape[1])]
+    names, kinds = joints(result)
+    colors = {name: f"C{j}" for j, name in enumerate(names)}
+    lines = _plot_joints(axes[0], result.t, result.q, names, kinds, ("angle (deg)", "position (m)"), colors=colors)
+    _plot_joints(axes[1], result.t, result.v, names, kinds, ("velocity (deg/s)", "velocity (m/s)"), colors=colors)
     for j, name in enumerate(names):
-        axes[0].plot(result.t, np.degrees(result.q[:, j]), label=name)
-        axes[1].plot(result.t, np.degrees(result.v[:, j]), label=name)
-        axes[2].plot(fine, u[:, j], label=name)
-    axes[0].set_ylabel("angle (deg)")
-    axes[1].set_ylabel("velocity (deg/s)")
-    axes[2].set_ylabel("torque (N m)")
+        axes[2].plot(fine, u[:, j], label=name, color=colors[name])
+    axes[2].set_ylabel("torque (N m)" if "prismatic" not in kinds else "torque (N m), force (N)")
     axes[2].set_xlabel("time (s)")
-    axes[0].legend(ncol=5, fontsize=8, loc="upper center")
+    axes[0].legend(lines, [line.get_label() for line in lines], ncol=5, fontsize=8, loc="upper center")
     _title(axes[0], result, f"{result.task}: states and inputs")
     for ax in axes:
         ax.grid(alpha=0.3)
@@ -125,16 +178,20 @@ def heel_constraints(result):
     return fig
 
 
-def contact_forces(result, point: str = "hand"):
-    """Normal and tangential ground force on one point (Figure 4.6)."""
-    k = result.point_names.index(point)
+def contact_forces(result, point: str | None = "hand"):
+    """Normal and tangential ground force on one point (Figure 4.6), or with ``point=None`` on
+    every point with an active contact."""
+    points = list(result.active) if point is None else [point]
     tm = result.times("forces")
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    ax.plot(tm, result.forces[:, k, 1], label="normal")
-    ax.plot(tm, result.forces[:, k, 0], label="tangential")
+    for name in points:
+        k = result.point_names.index(name)
+        suffix = f" ({name})" if point is None else ""
+        ax.plot(tm, result.forces[:, k, 1], label=f"normal{suffix}")
+        ax.plot(tm, result.forces[:, k, 0], label=f"tangential{suffix}")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("force (N)")
-    _title(ax, result, f"{result.task}: ground forces on the {point}")
+    _title(ax, result, f"{result.task}: ground forces on the {point or ', '.join(points)}")
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -161,12 +218,36 @@ FIGURES = {
 }
 
 
+def _has_foot(result) -> bool:
+    from ocp.humanoid import foot_of
+
+    if result.definition is None:  # a Result of schema 1: the humanoid's
+        return True
+    return foot_of(result.definition) is not None
+
+
+def figures_for(result) -> dict:
+    """The figures that mean something for ``result``, by file name: all of :data:`FIGURES` for
+    the humanoid; for another robot no heel figure without a foot constraint, and the forces of
+    its active contacts (``contact_forces``) instead of the hand's."""
+    out = {}
+    for name, make in FIGURES.items():
+        if name == "heel" and not _has_foot(result):
+            continue
+        if name == "hand_forces" and "hand" not in result.point_names:
+            if result.active:
+                out["contact_forces"] = lambda r: contact_forces(r, point=None)
+            continue
+        out[name] = make
+    return out
+
+
 def write_all(result, directory: str | Path, dpi: int = 110) -> list[Path]:
-    """Every figure of a Result as PNG files in ``directory``; returns their paths."""
+    """Every figure of a Result (:func:`figures_for`) as PNG files in ``directory``; returns their paths."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, make in FIGURES.items():
+    for name, make in figures_for(result).items():
         fig = make(result)
         buffer = io.BytesIO()
         fig.savefig(buffer, format="png", dpi=dpi)
@@ -208,19 +289,25 @@ def fidelity(result, report=None, model=None):
     loop = report.get("open_loop_q")  # None when the report was made without the open loop
     loop = np.full((len(result.t), nq), np.nan) if loop is None else \
         np.asarray([[np.nan if x is None else x for x in row] for row in loop], dtype=float)
-    names = JOINTS[:nq] if nq <= len(JOINTS) else [f"q{j + 1}" for j in range(nq)]
-    for j, name in enumerate(names):
-        line, = ax.plot(result.t, np.degrees(result.q[:, j]), label=name)
-        ax.plot(result.t, np.degrees(loop[:, j]), "--", color=line.get_color(), lw=1)
-    low, high = np.degrees(result.q.min()), np.degrees(result.q.max())
-    ax.set_ylim(low - 0.15 * (high - low) - 10, high + 0.15 * (high - low) + 10)  # the open loop may leave far
+    names, kinds = joints(result)
+    colors = {name: f"C{j}" for j, name in enumerate(names)}
+    units = ("angle (deg): plan —, open loop --", "position (m)")
+    lines = _plot_joints(ax, result.t, result.q, names, kinds, units, colors=colors)
+    _plot_joints(ax, result.t, loop, names, kinds, units, colors=colors, ls="--", lw=1)
+    for axis, scale, kind in ((ax, np.degrees, "revolute"), (getattr(ax, "_getup_twin", None), lambda x: x, "prismatic")):
+        columns = [j for j, k in enumerate(kinds) if k == kind]
+        if axis is None or not columns:
+            continue
+        low, high = scale(result.q[:, columns].min()), scale(result.q[:, columns].max())
+        pad = 10 if kind == "revolute" else 0.1
+        axis.set_ylim(low - 0.15 * (high - low) - pad, high + 0.15 * (high - low) + pad)  # the open loop may leave far
     drift = report["drift_time"]
     if drift is not None:
         ax.axvline(drift, color="0.3", lw=1, ls=":")
         ax.text(drift, ax.get_ylim()[1], f" drift at {drift:.2f} s", va="top", fontsize=8)
-    ax.set_ylabel("angle (deg): plan —, open loop --")
     ax.set_xlabel("time (s)")
-    ax.legend(ncol=5, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18))
+    ax.legend(lines, [line.get_label() for line in lines], ncol=5, fontsize=8, loc="upper center",
+              bbox_to_anchor=(0.5, -0.18))
     ax.grid(alpha=0.3)
     worst = report["max_angle_error"]
     largest = "inf (integration failed)" if not np.isfinite(worst) else f"{1000 * worst:.3g} mrad"

@@ -163,6 +163,9 @@ def _from_urdf(model) -> Links:
     if pm.nq != model.nq:
         raise ValueError(f"the multibody scheme: the URDF of {model.name} has {pm.nq} joints, the model {model.nq}")
     chain = check_planar_chain(pm, f"URDF of {model.name}")
+    if "prismatic" in chain.kinds:  # its links turn about their joints: no sliding joints
+        joint = chain.joint_names[chain.kinds.index("prismatic")]
+        raise ValueError(f"the multibody scheme has revolute joints only: joint '{joint}' of {model.name} is prismatic")
     rows, axis = list(model.extras.get("plane", chain.plane)), chain.axis
     data = pm.createData()
     q0 = np.zeros(pm.nq)

@@ -85,7 +85,7 @@ def refine(problem, tol: float, max_intervals: int = 1000, max_rounds: int = 8, 
             reason = f"the next grid would have {len(nodes) - 1} intervals, more than max_intervals = {max_intervals}"
             break
         task = task.with_options(N=len(nodes) - 1, grid=tuple(nodes))
-        finer = Problem(task, model=problem.model, transcription=problem.scheme.name, contacts=problem.contacts,
+        finer = Problem(task, model=problem.model, transcription=problem.scheme, contacts=problem.contacts,
                         inactive=problem.inactive, compiled=problem.compiled, parallel=problem.parallel,
                         ipopt=problem.ipopt, verbose=problem.verbose)
         result = finer.solve(initial_guess=resampled(result, task), pseudo_static=False, fidelity=False)

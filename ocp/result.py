@@ -123,7 +123,8 @@ class Result:
     def transcription(self):
         from ocp.transcriptions import transcription
 
-        return transcription(self.options.get("transcription", "midpoint"))
+        return transcription(self.options.get("transcription", "midpoint"),
+                             **self.options.get("transcription_options", {}))
 
     def _grid(self, name: str) -> str:
         default = "nodes" if name in ("t", "q", "v", "points") else "intervals"  # schema 1: midpoint

@@ -24,7 +24,7 @@ def solve(
     compiled: bool = True,
     parallel: int = 1,
     warm_start: bool = False,
-    transcription: str = "midpoint",
+    transcription="midpoint",
     fidelity: bool = True,
     refine: float | None = None,
     max_intervals: int = 1000,

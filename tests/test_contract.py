@@ -17,10 +17,19 @@ from ocp.humanoid import Weights, humanoid_task
 from ocp.problem import Problem
 from ocp.result import Result
 from ocp.tasks import Task
-from ocp.transcriptions import TRANSCRIPTIONS
+from ocp.transcriptions import TRANSCRIPTIONS, MultipleShooting
+from robot.contact import ContactModel
 from robot.urdf import example_robot_urdf
 
 PAIRS = [(t, c) for t in TRANSCRIPTIONS for c in FORMULATIONS]
+
+# Multiple shooting's explicit RK4 is stable only for steps under 2.785 / |lambda|: 0.8 ms on the
+# humanoid's stiff friction law, hundreds of sub-steps on the coarse grids of these tests. The
+# derivative check needs no stability (two sub-steps do); the humanoid solve takes a ten times
+# softer friction law (xdot_ref = 0.5 m/s), whose eigenvalues allow 8 ms steps, and 40 intervals
+# (over 20 its 250 ms intervals took 1161 iterations, over 40 under 200).
+DERIVATIVE_SCHEMES = {"multiple_shooting": MultipleShooting(substeps=2)}
+HUMANOID_SCHEMES = {"multiple_shooting": (MultipleShooting(max_step=8e-3), ContactModel(xdot_ref=0.5), 40)}
 
 
 @pytest.fixture(scope="module")
@@ -35,9 +44,13 @@ def pendulum():
 
 @pytest.fixture(scope="module")
 def humanoid_results(models):
-    task = humanoid_task("standing_to_supine").with_options(N=20)
-    return {pair: Problem(task, model=models["pinocchio"], transcription=pair[0], contacts=pair[1]).solve()
-            for pair in PAIRS}
+    task = humanoid_task("standing_to_supine")
+    results = {}
+    for pair in PAIRS:
+        scheme, contact, N = HUMANOID_SCHEMES.get(pair[0], (pair[0], None, 20))
+        results[pair] = Problem(task.with_options(N=N), model=models["pinocchio"], transcription=scheme,
+                                contacts=pair[1]).solve(contact=contact)
+    return results
 
 
 @pytest.mark.parametrize("transcription, contacts", PAIRS)
@@ -46,8 +59,8 @@ def test_assembled_derivatives_match_casadi_automatic_ones(models, rng, transcri
     """Gradient, constraint Jacobian and Lagrangian Hessian gathered from the pieces equal
     casadi's own derivatives of the whole NLP, at a random point and random parameters."""
     task = humanoid_task("supine_to_standing").with_options(N=4)
-    problem = Problem(task, model=models["closed_form"], transcription=transcription, contacts=contacts,
-                      inactive=inactive, compiled=False)
+    problem = Problem(task, model=models["closed_form"], transcription=DERIVATIVE_SCHEMES.get(transcription, transcription),
+                      contacts=contacts, inactive=inactive, compiled=False)
     nlp = problem.nlp(pseudo_static=False)
     block = nlp.block
     x, p, f, g = (block.problem[k] for k in ("x", "p", "f", "g"))

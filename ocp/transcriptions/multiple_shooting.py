@@ -1,0 +1,315 @@
+"""Direct multiple shooting with ERK4 (thesis Section 2.2): the one place it lives.
+
+States q, v at the N + 1 shooting nodes (the blocks q, v of the midpoint rule, so a solution of
+one starts the other); torques u constant on each interval. On interval i the forward dynamics
+(``Formulation.interval`` with ``a=None``: Pinocchio's ABA, or the closed form's symbolic solve)
+are integrated from (q_i, v_i) by ``substeps`` steps of the classical Runge-Kutta method of
+order 4 (the thesis's ERK4, each interval cut into n = ``substeps`` steps of dt / n), and the
+continuity constraints x_{i+1} - F(x_i, u_i) = 0 (group ``continuity``, [q; v]) tie the nodes.
+
+Contacts. Inside the integrator the contact forces always come from the contact law at the
+state of each Runge-Kutta stage (the embedded formulation's forces: an explicit integrator has
+no other force at its inner stages). With the augmented formulation the contact variables f
+(N, n_forces, 2) are the forces at the start of each interval: tied there to the modelled
+forces by the formulation's equality (``force_model``) and used in the path constraints at that
+point (the foot constraint's hinge reaction and its accelerations, from the forward dynamics
+with those forces); at a solution they equal the forces the integrator's first stage uses.
+
+Path constraints (the task's input terms, e.g. the humanoid's foot constraint) hold at the start
+of every interval, t_i; with ``path_at_substeps=True`` also at the start of every inner sub-step
+(output ``<name>@substeps``, with the contact law's forces). Constraints of the state alone
+(``Formulation.state``: the guard heights of inactive points) hold at the nodes, as in the
+midpoint rule.
+
+Costs. Every integrand, of the state alone (L_qd, L_yH) or with inputs (L_u, L_qdd), is
+integrated over the interval by the same Runge-Kutta steps, as a quadrature state of the ERK4:
+each sub-step of length delta = dt / n adds delta / 6 (L_1 + 2 L_2 + 2 L_3 + L_4), L_r the
+integrand at the point (and time) of stage r. This is the thesis's l_i(s_i, w_i) of Problem 2.3;
+the node stage carries no cost. L_qdd so integrates the true |a|^2 along the interval, contact
+transients included, where the collocation schemes penalise the mean acceleration |dv / dt|^2
+of each interval: by Jensen's inequality never more, and on coarse grids much less (its cost
+converges to the same limit as O(h^2), ``tests/test_shooting.py``).
+
+Stability. The explicit RK4 is stable for steps h with h |lambda| < 2.785 on the negative real
+axis. The contact's friction law makes the humanoid's dynamics stiff (real eigenvalues down to
+about -2900 1/s at the thesis's contact parameters), so each interval of 50 ms needs about 60
+sub-steps: by default the scheme takes the fewest that keep every step within ``max_step``
+(0.8 ms), settled from the task when the Problem is built (:meth:`MultipleShooting.for_task`).
+
+Grids: ``nodes`` (t_0 ... t_N) and ``intervals``, whose times are the interval *start* times
+t_0 ... t_N-1, where ``forces``, ``hinge`` and ``foot_margins`` are evaluated and where u_i
+starts to act. :meth:`MultipleShooting.sample` interpolates q by cubic Hermite polynomials
+between the nodes with v as their slopes, and v as those cubics' derivative (exact at the nodes;
+without the model at hand it cannot re-run the integrator); interval blocks are held constant.
+
+The pseudo-static phase of PS+D has no forward-dynamics form: it is solved with the midpoint
+rule (``pseudo_static_scheme``), whose q, v, u and f blocks start this scheme.
+
+Variable blocks, time-major: q (N+1, nq), v (N+1, nq), u (N, nq) and the contact
+formulation's (N, ...) blocks (augmented: f (N, n_forces, 2), [F_t, F_n] last).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import casadi as ca
+import numpy as np
+
+from ocp.assembly import Block, Layout, Stage
+from ocp.contacts.embedded import Embedded
+from ocp.transcriptions.common import bounds, interpolate, linear_guess, node_bounds, sample_times, stack, steps
+
+NODES, INTERVALS = "nodes", "intervals"
+
+#: Butcher tableau of the classical RK4: stage times (fractions of a step) and weights.
+RK4_C = (0.0, 0.5, 0.5, 1.0)
+RK4_B = (1 / 6, 1 / 3, 1 / 3, 1 / 6)
+
+
+class _Point:
+    """The integrator's point Function and the (name, size, lower, upper) of its constraints."""
+
+    def __init__(self, fn: ca.Function, constraints: list):
+        self.fn, self.constraints = fn, constraints
+
+
+class MultipleShooting:
+    """Direct multiple shooting with ``substeps`` ERK4 steps per interval.
+
+    Parameters
+    ----------
+    substeps
+        Runge-Kutta steps per shooting interval (the thesis's n); by default the fewest that keep
+        every step within ``max_step``.
+    max_step
+        Longest Runge-Kutta step, s, when ``substeps`` is not given. The explicit RK4 is stable
+        only for steps h with h |lambda| < 2.785 on the negative real axis; the smooth contact's
+        friction (slope mu F_n / xdot_ref on a hand's effective mass) gives the humanoid's
+        dynamics eigenvalues down to about -2900 1/s along the reference motions at the thesis's
+        contact parameters (``benchmarks/shooting.py``), hence h < 0.97 ms: 0.8 ms leaves a margin.
+        Softer contact (larger xdot_ref, smaller kappa) allows longer steps.
+    path_at_substeps
+        Also impose the path constraints at the start of every inner sub-step.
+    """
+
+    name = "multiple_shooting"
+    parameters = {"dt": 1}
+    pseudo_static_scheme = "midpoint"
+    #: Where the interval's graph calls Functions instead of inlining them: "substep" (one call
+    #: per ERK4 step), "point" (per dynamics evaluation) or "inline" (one flat graph).
+    calls = "substep"
+
+    def __init__(self, substeps: int | None = None, max_step: float = 8e-4, path_at_substeps: bool = False):
+        if substeps is not None and (not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool)
+                                     or substeps < 1):
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        if isinstance(max_step, bool) or not isinstance(max_step, (int, float)) or not 0 < max_step < np.inf:
+            raise ValueError(f"max_step must be a positive time in s, got {max_step!r}")
+        self.substeps = None if substeps is None else int(substeps)
+        self.max_step, self.path_at_substeps = float(max_step), bool(path_at_substeps)
+
+    @property
+    def key(self) -> tuple:
+        """What distinguishes the NLPs this scheme builds."""
+        return (self.name, self.substeps, self.path_at_substeps)
+
+    @property
+    def options(self) -> dict:
+        return {"substeps": self.substeps, "max_step": self.max_step, "path_at_substeps": self.path_at_substeps}
+
+    def __repr__(self) -> str:
+        return (f"MultipleShooting(substeps={self.substeps}, max_step={self.max_step}, "
+                f"path_at_substeps={self.path_at_substeps})")
+
+    @staticmethod
+    def _longest_interval(task) -> float:
+        return float(task.T * np.max(np.diff(task.nodes)))
+
+    def for_task(self, task) -> "MultipleShooting":
+        """This scheme with its sub-steps settled for ``task``: given, or the fewest that keep
+        every Runge-Kutta step of its longest interval within ``max_step``."""
+        if self.substeps is not None:
+            return self
+        settled = copy.copy(self)
+        settled.substeps = max(int(np.ceil(self._longest_interval(task) / self.max_step - 1e-9)), 1)
+        settled.settled = True
+        return settled
+
+    #: Whether the sub-steps were settled from ``max_step`` (given ones are the user's choice).
+    settled = False
+
+    def check(self, task) -> None:
+        """Refuses a task whose longest interval needs longer Runge-Kutta steps than the settled
+        sub-steps allow (a longer T than the one built for)."""
+        step = self._longest_interval(task) / self.substeps
+        if self.settled and step > self.max_step * (1 + 1e-9):
+            raise ValueError(f"multiple_shooting: T = {task.T:g} s gives Runge-Kutta steps of {1000 * step:.3g} ms, "
+                             f"longer than max_step = {1000 * self.max_step:.3g} ms with {self.substeps} sub-steps "
+                             "(explicit RK4 turns unstable on the stiff contact): build a Problem for this T, or "
+                             "give substeps")
+
+    def parameter_values(self, task) -> dict:
+        return {"dt": task.T / task.N}
+
+    def layout(self, nq: int, N: int, variables: dict[str, tuple[int, int]]) -> Layout:
+        blocks = [Block("q", (N + 1, nq), NODES), Block("v", (N + 1, nq), NODES), Block("u", (N, nq), INTERVALS)]
+        # A (rows, cols) symbol per interval is stored (N, cols, rows): vec order, time-major.
+        blocks += [Block(name, (N, *shape[::-1]), INTERVALS) for name, shape in variables.items()]
+        return Layout(tuple(blocks))
+
+    @staticmethod
+    def times(grid: str, t_nodes: np.ndarray) -> np.ndarray:
+        """Node times, or the start time of each interval."""
+        return t_nodes if grid == NODES else t_nodes[:-1]
+
+    # -- the NLP's pieces -----------------------------------------------------------------------
+
+    def stages(self, form, layout: Layout) -> list[Stage]:
+        if self.substeps is None:
+            return self.for_task(form.task).stages(form, layout)
+        N, nq, n = layout.sizes["q"][0] - 1, form.model.nq, self.substeps
+        step = form.params["dt"]
+        nodes, h = steps(form.task, N)
+        index = layout.unpack(np.arange(layout.n_variables))
+        # The integrator's forces: the contact law at the state, whatever the NLP's formulation.
+        law = copy.copy(form)
+        law.contact = Embedded()
+
+        # The interval: z = [q_i, q_i+1, v_i, v_i+1, u_i, contact variables_i], d = [t_i / T, h_i].
+        q0, q1, v0, v1, u = (ca.SX.sym(s, nq) for s in ("q0", "q1", "v0", "v1", "u"))
+        variables = form.variables()
+        s0, hs = ca.SX.sym("s"), ca.SX.sym("h")
+        dt = step * hs  # this interval's length, s
+        ds = hs / N  # this interval's length as a fraction of T
+
+        # At the start: the path constraints, with the formulation's own forces.
+        start = form.interval(q0, v0, None, u, variables, s0)
+
+        names = [t.name for t in form.task.costs]
+        point = self._point_function(form, law, names)
+        step_fn = self._substep_function(form, point, names, u)
+        costs = ca.SX.zeros(len(names))
+        inner = []  # the task's input constraints at the start of each inner sub-step
+        q, v, delta = q0, v0, dt / n
+        for j in range(n):
+            q, v, increment, at_start = step_fn(q, v, s0 + ds * j / n if j else s0, delta, ds / n)
+            costs += increment
+            if j:
+                inner.append(at_start)
+        costs = dict(zip(names, ca.vertsplit(costs))) if names else {}
+
+        rows = [("continuity", ca.vertcat(q1 - q, v1 - v), 0.0, 0.0)] + list(start["constraints"])
+        substep_rows = []
+        if self.path_at_substeps and inner:  # the task's terms (the formulation's equalities live at t_i only)
+            offset = 0
+            for name, size, lower, upper in point.constraints:
+                substep_rows.append((f"{name}@substeps", ca.vertcat(*[c[offset:offset + size] for c in inner]),
+                                     np.tile(lower, len(inner)), np.tile(upper, len(inner))))
+                offset += size
+        g, lbg, ubg = stack(rows + substep_rows)
+        cost_outputs = {f"cost:{k}": costs[k] for k in names}
+        # One graph for constraints and cost: the stages' kinematics, evaluated by the contact law
+        # and by the cost terms alike, are shared (the Hessian shrinks by a quarter).
+        g, cost = ca.cse([g, sum(cost_outputs.values()) if cost_outputs else ca.SX(0)])
+        outputs = {**{r[0]: r[1] for r in rows + substep_rows}, **cost_outputs, "forces": start["forces"],
+                   "modelled": start["modelled"], "reaction": start["reaction"]}
+        var_index = [index[name].reshape(N, -1) for name in variables]
+        interval = Stage(
+            name="interval", z=ca.vertcat(q0, q1, v0, v1, u, *[ca.vec(x) for x in variables.values()]),
+            p=form.p, d=ca.vertcat(s0, hs), g=g, c=cost,
+            index=np.hstack([index["q"][:-1], index["q"][1:], index["v"][:-1], index["v"][1:], index["u"],
+                             *var_index]).T,
+            data=np.vstack([nodes[:-1], h]),
+            lbg=lbg[:, None].repeat(N, axis=1), ubg=ubg[:, None].repeat(N, axis=1), outputs=outputs, grid=INTERVALS,
+        )
+
+        # The node: z = [q_k, v_k], d = t_k / T; constraints of the state alone, no cost.
+        qn, vn, sn = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("s")
+        _, node_rows = form.state(qn, vn, sn)
+        g, lbg, ubg = node_bounds(node_rows, N)  # the fixed end postures need not meet some
+        node = Stage(
+            name="node", z=ca.vertcat(qn, vn), p=form.p, d=sn, g=g, c=ca.SX(0),
+            index=np.hstack([index["q"], index["v"]]).T, data=nodes[None, :],
+            lbg=lbg, ubg=ubg, outputs={r[0]: r[1] for r in node_rows}, grid=NODES,
+        )
+        return [interval, node]
+
+    def _point_function(self, form, law, names: list[str]) -> _Point:
+        """(q, v, u, p, s) -> (a, cost integrands in ``names`` order, the task's input
+        constraints) at one point of the integrator, with the contact law's forces."""
+        nq = form.model.nq
+        q, v, uu, s = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("u", nq), ca.SX.sym("s")
+        at = law.interval(q, v, None, uu, {}, s)
+        integrands = {**form.state(q, v, s)[0], **at["costs"]}
+        rows = at["constraints"]
+        fn = ca.Function("ms_point", [q, v, uu, form.p, s],
+                         [at["a"], ca.vertcat(*[integrands[k] for k in names]) if names else ca.SX(0, 1),
+                          stack(rows)[0]], ["q", "v", "u", "p", "s"], ["a", "integrands", "constraints"],
+                         {"never_inline": self.calls == "point"})
+        return _Point(fn, [(r[0], r[1].numel(), r[2], r[3]) for r in rows])
+
+    def _substep_function(self, form, point: _Point, names: list[str], u):
+        """(q, v, s, delta, ds) -> (q+, v+, the cost's increments, the input constraints at
+        (q, v)): one ERK4 step of length delta (s), ds (fraction of T), with u and p fixed."""
+        nq = form.model.nq
+        q, v, uu, s = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("u", nq), ca.SX.sym("s")
+        delta, ds = ca.SX.sym("delta"), ca.SX.sym("ds")
+        kq, kv, increment, at_start = [], [], ca.SX.zeros(len(names)), None
+        for r, (c, b) in enumerate(zip(RK4_C, RK4_B)):
+            ql, vl, sl = (q, v, s) if r == 0 else (q + c * delta * kq[-1], v + c * delta * kv[-1], s + c * ds)
+            a, integrands, constraints = point.fn(ql, vl, uu, form.p, sl)
+            at_start = constraints if r == 0 else at_start
+            kq.append(vl)
+            kv.append(a)
+            increment += b * delta * integrands
+        q_next = q + delta * sum(b * k for b, k in zip(RK4_B, kq))
+        v_next = v + delta * sum(b * k for b, k in zip(RK4_B, kv))
+        fn = ca.Function("ms_substep", [q, v, uu, form.p, s, delta, ds], [q_next, v_next, increment, at_start],
+                         ["q", "v", "u", "p", "s", "delta", "ds"], ["q_next", "v_next", "increment", "constraints"],
+                         {"never_inline": self.calls == "substep"})
+        return lambda q, v, s, delta, ds: fn(q, v, u, form.p, s, delta, ds)
+
+    def bounds(self, layout: Layout, lower, upper, start, goal, start_velocity=None, goal_velocity=None,
+               goal_node=None) -> tuple[np.ndarray, np.ndarray]:
+        """Joint bounds on every node; start and goal fixed, at rest unless their velocities are
+        given, the goal held from ``goal_node`` on if given (:func:`common.bounds`)."""
+        return bounds(layout, lower, upper, start, goal, start_velocity=start_velocity, goal_velocity=goal_velocity,
+                      goal_node=goal_node)
+
+    def initial_guess(self, layout: Layout, start, goal, T: float, nodes=None) -> dict[str, np.ndarray]:
+        """Section 4.1.4, as the midpoint rule's: angles interpolated linearly, their constant
+        rate, zero torques."""
+        return linear_guess(layout, start, goal, T, nodes)
+
+    # -- reading a solution ---------------------------------------------------------------------
+
+    def sample(self, values: dict[str, np.ndarray], grids: dict[str, str], t_nodes: np.ndarray, t) -> dict:
+        """Values at times ``t``.
+
+        With both q and v given: q by the cubic Hermite polynomial of (q_i, v_i, q_i+1, v_i+1)
+        on each interval, v by its derivative (both exact at the nodes). Without v (the Result
+        passes only the names asked for) q, and any other node block (points), are interpolated
+        linearly. Interval blocks are held constant over their interval.
+        """
+        t, interval = sample_times(t, t_nodes)
+        hermite = "q" in values and "v" in values and grids.get("q") == NODES and grids.get("v") == NODES
+        out = {}
+        if hermite:
+            q, v = np.asarray(values["q"], dtype=float), np.asarray(values["v"], dtype=float)
+            i = interval
+            h = (t_nodes[i + 1] - t_nodes[i])[:, None]
+            x = np.clip((t - t_nodes[i]) / (t_nodes[i + 1] - t_nodes[i]), 0.0, 1.0)[:, None]
+            x2, x3 = x * x, x * x * x
+            q0, q1, v0, v1 = q[i], q[i + 1], v[i], v[i + 1]
+            out["q"] = (2 * x3 - 3 * x2 + 1) * q0 + (x3 - 2 * x2 + x) * h * v0 + (3 * x2 - 2 * x3) * q1 \
+                + (x3 - x2) * h * v1
+            out["v"] = (6 * x2 - 6 * x) * (q0 - q1) / h + (3 * x2 - 4 * x + 1) * v0 + (3 * x2 - 2 * x) * v1
+        for name, array in values.items():
+            if name in out:
+                continue
+            if grids[name] == NODES:
+                out[name] = interpolate(array, t_nodes, t)
+            else:
+                out[name] = array[interval]
+        return {name: out[name] for name in values}

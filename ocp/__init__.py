@@ -14,8 +14,9 @@ from ocp.humanoid import TASK_NAMES, FootConstraint, Weights, humanoid_task
 from ocp.problem import Problem
 from ocp.result import Result
 from ocp.solver import solve
+from ocp.sweeps import sweep
 from ocp.tasks import Task
 from ocp.terms import Acceleration, PointHeight, Torque, Velocity
 
 __all__ = ["TASK_NAMES", "Acceleration", "FootConstraint", "PointHeight", "Problem", "Result", "Task", "Torque",
-           "Velocity", "Weights", "humanoid_task", "solve"]
+           "Velocity", "Weights", "humanoid_task", "solve", "sweep"]

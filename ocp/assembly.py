@@ -7,6 +7,15 @@ Jacobian and Lagrangian Hessian are evaluated for all pieces by one mapped call.
 gradient, constraint Jacobian and upper-triangular Hessian are then gathered from those local
 nonzeros with constant index maps and one sparse matrix product for the entries that several
 pieces share. Ipopt receives them through nlpsol's ``grad_f``, ``jac_g`` and ``hess_lag``.
+
+*Budgets* are global rows for the epsilon-constraint method: budget j is the whole cost again,
+the sum over every piece of c(z, p_j, d), where p_j is p with the cost weights replaced by the
+budget's own weights W_j (extra entries of the NLP's p). Its bounds are given per solve, so a
+budget with infinite bounds only measures. The costs are linear in their weights (checked when
+budgets are built), so sigma c(p) + sum_j lambda_j c(p_j) = c(p_H) with the weights
+sigma w + sum_j lambda_j W_j: the Lagrangian Hessian with budgets is each stage's own Hessian
+Function evaluated once with those weights (and sigma = 1), and a budget's Jacobian row is the
+stages' gradient Function evaluated with p_j. Nothing new is differentiated or compiled.
 """
 
 from __future__ import annotations
@@ -125,6 +134,16 @@ class Stage:
                           ["z", "p", "d"], names)
         return one.map(self.count)
 
+def _check_linear(stage: Stage, weights: np.ndarray) -> None:
+    """Budgets rely on a stage's cost being linear in the weights and its constraints free of them."""
+    w = ca.vertcat(*[stage.p[int(k)] for k in weights])
+    quadratic = ca.jacobian(ca.gradient(stage.c, w), w)
+    at_zero = ca.substitute(stage.c, w, ca.DM.zeros(w.numel()))
+    if quadratic.nnz() or not at_zero.is_zero() or ca.depends_on(stage.g, w):
+        raise ValueError(f"stage {stage.name!r}: budgets need costs linear in their weights and constraints "
+                         "without them")
+
+
 def _nonzeros(expr: ca.SX) -> ca.SX:
     return ca.vertcat(*expr.nonzeros()) if expr.nnz() else ca.SX(0, 1)
 
@@ -138,24 +157,66 @@ def _csc(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray):
 
 
 class BlockNLP:
-    """Gathers stages into an NLP for nlpsol, with its derivative Functions."""
+    """Gathers stages into an NLP for nlpsol, with its derivative Functions.
+
+    Parameters
+    ----------
+    n_variables, n_parameters
+        Sizes of x and of the problem's own parameter vector.
+    stages, functions
+        The pieces and their (possibly compiled) eval, grad, jac and hess Functions.
+    parallel
+        Threads of the mapped calls.
+    budgets
+        Number of budget rows (see the module), appended after the stages' constraints. The NLP's
+        parameter vector is then [p, W_1, ..., W_budgets], each W_j ``len(weights)`` long.
+    weights
+        Indices in p of the cost weights a budget replaces (needed with ``budgets``).
+    """
 
     def __init__(self, n_variables: int, n_parameters: int, stages: list[Stage],
-                 functions: dict[str, dict[str, ca.Function]] | None = None, parallel: int = 1):
+                 functions: dict[str, dict[str, ca.Function]] | None = None, parallel: int = 1,
+                 budgets: int = 0, weights=()):
         self.nx = nx = n_variables
         self.stages = stages
         self.x = x = ca.MX.sym("x", nx)
-        p = ca.MX.sym("p", n_parameters)
+        weights = np.asarray(weights, dtype=np.int64).ravel()
+        if budgets and not weights.size:
+            raise ValueError("budgets need the indices of the cost weights in p")
+        self.budgets, self.weights, self.n_own = int(budgets), weights, int(n_parameters)
+        self.n_parameters = n_parameters + self.budgets * weights.size
+        p_all = ca.MX.sym("p", self.n_parameters)
+        p = p_all[:n_parameters]
         self.functions = functions or {s.name: s.functions() for s in stages}
         mapping = ("thread", parallel) if parallel > 1 else ("serial",)
         lam_f = ca.MX.sym("lam_f")
+        n_rows = int(sum(s.g.numel() * s.count for s in stages))
+        lam_g = ca.MX.sym("lam_g", n_rows + self.budgets)
+        if self.budgets:
+            for stage in stages:
+                _check_linear(stage, weights)
+            keep = np.ones(n_parameters)
+            keep[weights] = 0.0
+            E = ca.DM(ca.Sparsity.triplet(n_parameters, weights.size, weights.tolist(), list(range(weights.size))), 1.0)
+
+            def with_weights(w):  # p with its cost weights replaced by w
+                return p * ca.DM(keep) + ca.mtimes(E, w)
+
+            W = [p_all[n_parameters + j * weights.size:n_parameters + (j + 1) * weights.size]
+                 for j in range(self.budgets)]
+            lam_b = lam_g[n_rows:]
+            # sigma c(p) + sum_j lambda_j c(p_j) is c at these weights (c is linear in them).
+            p_hess, sigma = with_weights(lam_f * p[weights.tolist()] + sum(lam_b[j] * W[j] for j in range(self.budgets))), 1
+        else:
+            p_hess, sigma = p, lam_f
         f = 0
         g_parts, lbg, ubg = [], [], []
         grad_vals, grad_idx = [], []
         jac_vals, jac_rows, jac_cols = [], [], []
         hess_vals, hess_rows, hess_cols = [], [], []
+        budget_c = [0] * self.budgets
+        budget_grad = [[] for _ in range(self.budgets)]
         row = 0
-        lam_g = ca.MX.sym("lam_g", int(sum(s.g.numel() * s.count for s in stages)))
         for stage in stages:
             fn = self.functions[stage.name]
             K, ng = stage.count, stage.g.numel()
@@ -170,6 +231,10 @@ class BlockNLP:
             # Gradient: every piece adds into its variables.
             grad_vals.append(ca.vec(fn["grad"].map(K, *mapping)(Z, P, D)))
             grad_idx.append(stage.index.T.ravel())
+            for j in range(self.budgets):
+                Pj = ca.repmat(with_weights(W[j]), 1, K)
+                budget_c[j] += ca.sum2(fn["eval"].map(K, *mapping)(Z, Pj, D)[1])
+                budget_grad[j].append(ca.vec(fn["grad"].map(K, *mapping)(Z, Pj, D)))
             # Jacobian: local rows are offset by the piece's position in g.
             jr, jc = (np.asarray(t, dtype=np.int64) for t in stage.jac.sparsity().get_triplet())
             pieces = np.arange(K)
@@ -182,11 +247,15 @@ class BlockNLP:
             hess_rows.append(np.minimum(a, b))
             hess_cols.append(np.maximum(a, b))
             LAM = ca.reshape(lam_g[row:row + ng * K], ng, K)
-            hess_vals.append(ca.vec(fn["hess"].map(K, *mapping)(Z, P, D, LAM, ca.repmat(lam_f, 1, K))))
+            hess_vals.append(ca.vec(fn["hess"].map(K, *mapping)(Z, ca.repmat(p_hess, 1, K), D, LAM,
+                                                                 ca.repmat(sigma, 1, K))))
             row += ng * K
-        self.ng = row
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        g = ca.vertcat(*g_parts)
+        self.n_stage_rows = row
+        self.ng = row + self.budgets
+        # Budgets are unbounded here: their bounds come with each solve (see :meth:`bounds`).
+        self.lbg = np.concatenate(lbg + [np.full(self.budgets, -np.inf)])
+        self.ubg = np.concatenate(ubg + [np.full(self.budgets, np.inf)])
+        g = ca.vertcat(*g_parts, *budget_c)
 
         gi = np.concatenate(grad_idx)
         S = ca.DM(ca.Sparsity.triplet(nx, gi.size, gi.tolist(), list(range(gi.size))), 1.0)
@@ -198,14 +267,28 @@ class BlockNLP:
         order = np.empty(jwhere.size, dtype=np.int64)
         order[jwhere] = np.arange(jwhere.size)
         jac = ca.MX(jsp, ca.vertcat(*jac_vals)[order.tolist()])
+        if self.budgets:  # each budget's row: every piece's gradient at the budget's weights, summed
+            jac = ca.vertcat(jac, *[ca.mtimes(S, ca.vertcat(*parts)).T for parts in budget_grad])
 
         hsp, hwhere = _csc(nx, nx, np.concatenate(hess_rows), np.concatenate(hess_cols))
         Sh = ca.DM(ca.Sparsity.triplet(hsp.nnz(), hwhere.size, hwhere.tolist(), list(range(hwhere.size))), 1.0)
         hess = ca.MX(hsp, ca.mtimes(Sh, ca.vertcat(*hess_vals)))
 
-        self.problem = {"x": x, "p": p, "f": f, "g": g}
+        self.problem = {"x": x, "p": p_all, "f": f, "g": g}
         self.options = {
-            "grad_f": ca.Function("nlp_grad_f", [x, p], [f, grad], ["x", "p"], ["f", "grad"]),
-            "jac_g": ca.Function("nlp_jac_g", [x, p], [g, jac], ["x", "p"], ["g", "jac"]),
-            "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess"]),
+            "grad_f": ca.Function("nlp_grad_f", [x, p_all], [f, grad], ["x", "p"], ["f", "grad"]),
+            "jac_g": ca.Function("nlp_jac_g", [x, p_all], [g, jac], ["x", "p"], ["g", "jac"]),
+            "hess_lag": ca.Function("nlp_hess_l", [x, p_all, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"],
+                                    ["hess"]),
         }
+
+    def bounds(self, limits=()) -> tuple[np.ndarray, np.ndarray]:
+        """lbg and ubg with the budgets' upper bounds ``limits`` (one per budget; inf only measures)."""
+        limits = np.asarray(limits, dtype=float).ravel()
+        if limits.size != self.budgets:
+            raise ValueError(f"this NLP has {self.budgets} budget(s), got {limits.size} limit(s)")
+        if np.any(np.isnan(limits)):
+            raise ValueError(f"budget limits must be numbers or inf, got {limits}")
+        ubg = self.ubg.copy()
+        ubg[self.n_stage_rows:] = limits
+        return self.lbg, ubg

@@ -76,7 +76,10 @@ def _solve(args: argparse.Namespace) -> int:
 
     if args.task not in TASK_NAMES:
         raise ValueError(f"unknown task {args.task!r}; `getup tasks` lists them: {', '.join(TASK_NAMES)}")
-    transcription(args.transcription)  # an unknown scheme is named before the output folder is touched
+    if args.substeps is not None and args.transcription != "multiple_shooting":
+        raise ValueError(f"--substeps applies to --transcription multiple_shooting, not {args.transcription}")
+    scheme = transcription(args.transcription, **({} if args.substeps is None else {"substeps": args.substeps}))
+    # (an unknown scheme is named before the output folder is touched)
     verbose = sys.stdout.isatty() if args.verbose is None else args.verbose
     out = args.out
     # --out is checked and locked before the solve, so that nothing is solved only to be lost;
@@ -85,7 +88,7 @@ def _solve(args: argparse.Namespace) -> int:
         result = solve(
             args.task, backend=args.backend, contacts=args.contacts, inactive=args.inactive,
             pseudo_static=args.pseudo_static, N=args.N, T=args.T, verbose=verbose,
-            warm_start=args.warm_start, compiled=not args.no_compile, transcription=args.transcription,
+            warm_start=args.warm_start, compiled=not args.no_compile, transcription=scheme,
             refine=args.refine, max_intervals=args.max_intervals, fidelity=args.fidelity,
         )
         with _named_as(stage, out):
@@ -140,6 +143,8 @@ def _output_of(args: argparse.Namespace) -> Path | None:
         return args.out
     if args.command == "plot":
         return args.out or args.result
+    if args.command == "mpc":
+        return args.out
     return None
 
 
@@ -181,6 +186,82 @@ def _show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from ocp.sweeps import parse_grid, sweep
+
+    grid = parse_grid(args.grid)  # an unknown name or a bad value is named before anything starts
+    try:
+        rows = sweep(args.task, grid, out=args.out, scheduler=args.scheduler, workers=args.workers,
+                     resume=args.resume)
+    except KeyboardInterrupt:
+        print(f"getup sweep: the finished runs are kept in {args.out}; --resume continues the sweep", file=sys.stderr)
+        raise
+    failed = [r for r in rows if not r.get("success")]
+    print(f"wrote {len(rows)} rows to {args.out / 'runs.csv'} ({len(rows) - len(failed)} succeeded, "
+          f"{len(failed)} failed) and their Results under {args.out / 'runs'}")
+    if failed:
+        print(f"getup sweep: {len(failed)} run(s) failed: " + "; ".join(
+            f"{r['run']} {r.get('failure') or r.get('status')}" for r in failed[:5]), file=sys.stderr)
+        return DID_NOT_CONVERGE
+    return 0
+
+
+MPC_OUTPUTS = frozenset({"plan", "closed_loop", "open_loop", "tracking.png", "resolve_times.png", "animation.html"})
+
+
+def _mpc(args: argparse.Namespace) -> int:
+    from ocp.humanoid import TASK_NAMES, humanoid_task
+    from ocp.simulate import link_index, parse_push
+
+    if args.task not in TASK_NAMES:
+        raise ValueError(f"unknown task {args.task!r}; `getup tasks` lists them: {', '.join(TASK_NAMES)}")
+    import robot
+
+    model = robot.humanoid(args.backend)
+    push = None if args.push is None else parse_push(args.push)
+    if push is not None:
+        link_index(model, push.link)  # an unknown link is named before anything is solved
+    task = humanoid_task(args.task).with_options(N=args.N, **({} if args.T is None else {"T": args.T}))
+    if args.horizon is not None and args.horizon > task.N:
+        raise ValueError(f"--horizon {args.horizon} is longer than the task's {task.N} intervals")
+    if not (math.isfinite(args.settle) and args.settle >= 0):
+        raise ValueError(f"--settle must be a non-negative number of seconds, got {args.settle}")
+    if push is not None and push.start >= task.T + args.settle:
+        raise ValueError(f"--push starts at {push.start:g} s, after the run ends ({task.T + args.settle:g} s)")
+    out = args.out
+    with staged(out, replaces=MPC_OUTPUTS) as stage:  # checked and locked before any work
+        from ocp import mpc
+        from ocp.problem import Problem
+
+        print(f"planning {args.task} (N = {task.N}, T = {task.T:g} s) ...", flush=True)
+        plan = Problem(task, model=model).solve(fidelity=False)
+        print(plan.summary(), flush=True)
+        if not plan.success:
+            with _named_as(stage, out):
+                plan.save(stage / "plan")
+            print(f"getup mpc: the plan of {args.task} did not converge: {plan.failure}", file=sys.stderr)
+            return DID_NOT_CONVERGE
+        runs = mpc.closed_loop(plan, model, push=push, horizon=args.horizon, settle=args.settle,
+                               log=lambda line: print(line, flush=True))
+        with _named_as(stage, out):
+            plan.save(stage / "plan")
+            for name, result in runs.items():
+                result.save(stage / name)  # a failed run is written too, marked FAILED
+            if args.figures:
+                from viz.closed_loop import export_html, write_figures
+
+                write_figures(plan, runs["closed_loop"], runs["open_loop"], stage)
+                export_html(runs["closed_loop"], plan, stage / "animation.html")
+    for name, result in runs.items():
+        print(f"{name}: {mpc.summary(result)}")
+    print(f"wrote {out / 'plan'}, {out / 'closed_loop'} and {out / 'open_loop'}"
+          + (f", tracking.png, resolve_times.png and animation.html into {out}" if args.figures else ""))
+    if not runs["closed_loop"].success:
+        print(f"getup mpc: the closed loop did not stand up: {runs['closed_loop'].failure}", file=sys.stderr)
+        return DID_NOT_CONVERGE
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """Bad arguments get one line that names them (argparse would print the whole usage first)."""
 
@@ -215,7 +296,9 @@ def main(argv: list[str] | None = None) -> int:
     solve.add_argument("--T", type=_positive_float, default=None, help="horizon in seconds (default 5)")
     solve.add_argument("--no-compile", action="store_true", help="evaluate derivatives in casadi's VM instead of compiled C")
     solve.add_argument("--transcription", default="midpoint",
-                       help="the scheme: midpoint (default), hermite_simpson, multibody")
+                       help="the scheme: midpoint (default), hermite_simpson, multibody, multiple_shooting")
+    solve.add_argument("--substeps", type=_positive_int, default=None,
+                       help="multiple_shooting: RK4 steps per interval (default: steps of at most 0.8 ms)")
     solve.add_argument("--refine", type=_positive_float, default=None, metavar="TOL",
                        help="refine the grid until every interval re-integrates within TOL rad")
     solve.add_argument("--max-intervals", type=_positive_int, default=1000, help="most intervals refinement may use")
@@ -245,6 +328,37 @@ def main(argv: list[str] | None = None) -> int:
     show.add_argument("--open", action="store_true", help="open the viewer in a browser")
     show.add_argument("--seconds", type=_positive_float, default=3600.0, help="how long to serve (default 3600)")
     show.set_defaults(run=_show)
+
+    sweep = sub.add_parser("sweep", help="solve a task over a grid of settings on Dask and write a table of runs")
+    sweep.add_argument("task", help="task name (see `getup tasks`)")
+    sweep.add_argument("--grid", action="append", required=True, metavar="NAME=V1,V2,...",
+                       help="values of one setting (repeat for more; one value fixes it): a weight (L_u a factor "
+                            "on W_u, L_qd, L_qdd, L_yH), F0, kappa, mu, xdot_ref, foot.a01, foot.a02, foot.mu, T, N, "
+                            "backend, transcription, contacts, inactive, mode (PS+D or D), max_iter")
+    sweep.add_argument("--out", type=_folder, required=True, help="the sweep's folder: runs.csv and runs/<id>/")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="a running Dask scheduler (tcp://host:port); default: a local cluster")
+    sweep.add_argument("--workers", type=_positive_int, default=None,
+                       help="local cluster: single-threaded workers (default: one per core)")
+    sweep.add_argument("--resume", action="store_true", help="continue the sweep in --out, skipping finished runs")
+    sweep.set_defaults(run=_sweep)
+
+    mpc = sub.add_parser("mpc", help="simulate a plan pushed, re-planned every period and replayed open loop")
+    mpc.add_argument("task", help="task name (see `getup tasks`)")
+    mpc.add_argument("--push", default=None, metavar="LINK,FX,FY,T0,DT",
+                     help="a force (FX, FY in N) at a link's centre of mass (shank, thigh, trunk, upper_arm, forearm) "
+                          "from T0 for DT seconds")
+    mpc.add_argument("--out", type=_folder, required=True,
+                     help="output folder: plan/, closed_loop/, open_loop/ (saved Results), figures, animation.html")
+    mpc.add_argument("--backend", choices=("closed_form", "pinocchio"), default="pinocchio")
+    mpc.add_argument("--N", type=_positive_int, default=200,
+                     help="intervals of the plan (default 200: the re-plan's period is T / N)")
+    mpc.add_argument("--T", type=_positive_float, default=None, help="horizon of the task, s (default 5)")
+    mpc.add_argument("--horizon", type=_positive_int, default=None,
+                     help="intervals of each re-plan (default: the task's remaining ones)")
+    mpc.add_argument("--settle", type=float, default=1.0, help="s to go on after the task's end (default 1)")
+    mpc.add_argument("--no-figures", dest="figures", action="store_false", help="write only the Results")
+    mpc.set_defaults(run=_mpc)
 
     args = parser.parse_args(argv)  # argument errors exit 2 here, naming the argument
     out = _output_of(args)

@@ -47,19 +47,26 @@ _INTEGRATORS: dict[tuple, _Simulator] = {}
 class _Simulator:
     """The unit-interval integrator of one model and force-point set, and its maps by N."""
 
-    def __init__(self, model, force_points: tuple[int, ...], rtol: float, atol: float, max_num_steps: int):
+    def __init__(self, model, force_points: tuple[int, ...], rtol: float, atol: float, max_num_steps: int,
+                 push_link: int | None = None):
         nq, nc = model.nq, len(ContactModel.names())
         self.model, self.force_points, self.nq = model, force_points, nq  # keeps the model (and its id) alive
+        self.push_link = push_link
         x, s = ca.SX.sym("x", 2 * nq), ca.SX.sym("s")
-        p = ca.SX.sym("p", 2 * nq + nc + 1)  # [u(0); u(1); contact parameters; dt]
+        # [u(0); u(1); contact parameters; dt], then [F_x; F_y] on link push_link's CoM when it has one
+        p = ca.SX.sym("p", 2 * nq + nc + 1 + (0 if push_link is None else 2))
         q, v = x[:nq], x[nq:]
-        u0, u1, dt = p[:nq], p[nq:2 * nq], p[-1]
+        u0, u1, dt = p[:nq], p[nq:2 * nq], p[2 * nq + nc]
         contact = ContactModel.symbolic(dict(zip(ContactModel.names(), ca.vertsplit(p[2 * nq:2 * nq + nc]))))
         positions, velocities = model.points(q), model.point_velocities(q, v)
         forces = ca.SX.zeros(2, model.n_points)
         for k in force_points:
             forces[:, k] = contact.forces(positions[1, k], velocities[0, k])
         tau = u0 + s * (u1 - u0) + model.contact_torques(q, forces)
+        if push_link is not None:  # an external force at a link's centre of mass (ocp.simulate.Push)
+            from ocp.simulate import link_com_jacobian
+
+            tau += link_com_jacobian(model, push_link)(q).T @ p[-2:]
         rhs = ca.vertcat(v, model.forward_dynamics(q, v, tau))
         self.ode = ca.Function("fidelity_ode", [s, x, p], [dt * rhs], ["s", "x", "p"], ["ode"])
         options = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
@@ -79,11 +86,17 @@ class _Simulator:
 
 
 def simulator(model, force_points, rtol: float = 1e-8, atol: float = 1e-10,
-              max_num_steps: int = MAX_NUM_STEPS) -> _Simulator:
-    """The cached integrator of ``model`` with contact forces on ``force_points`` (indices)."""
-    key = (id(model), tuple(force_points), float(rtol), float(atol), int(max_num_steps))
+              max_num_steps: int = MAX_NUM_STEPS, push_link: int | None = None) -> _Simulator:
+    """The cached integrator of ``model`` with contact forces on ``force_points`` (indices).
+
+    Its parameters are ``p = [u(0); u(1); contact parameters; dt]`` (2 nq + 5 values: the
+    control at the interval's start and end, N m; :class:`ContactModel` values; the interval's
+    length, s), followed by ``[F_x; F_y]`` (N), a force on the centre of mass of link
+    ``push_link`` (an index into ``model.params.link_names``), when it is not None.
+    """
+    key = (id(model), tuple(force_points), float(rtol), float(atol), int(max_num_steps), push_link)
     if key not in _INTEGRATORS:
-        _INTEGRATORS[key] = _Simulator(model, tuple(force_points), rtol, atol, max_num_steps)
+        _INTEGRATORS[key] = _Simulator(model, tuple(force_points), rtol, atol, max_num_steps, push_link)
     return _INTEGRATORS[key]
 
 

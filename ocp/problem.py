@@ -9,6 +9,7 @@ in the process by structure, so a second Problem of the same structure is free t
 
 from __future__ import annotations
 
+import inspect
 import signal
 import threading
 import time
@@ -18,12 +19,14 @@ import casadi as ca
 import numpy as np
 
 import robot
+from ocp import budget as budgeting
 from ocp.assembly import BlockNLP, Layout, Stage
 from ocp.codegen import compile_functions
 from ocp.contacts import formulation as contact_formulation
-from ocp.formulation import Formulation, check_policy, check_task, joint_bounds
+from ocp.formulation import Formulation, check_policy, check_task, joint_bounds, limit_bounds
 from ocp.result import Phase, Result, versions
 from ocp.tasks import Task
+from ocp.transcriptions import scheme_key, scheme_options
 from ocp.transcriptions import transcription as make_transcription
 from robot.contact import ContactModel
 
@@ -69,7 +72,7 @@ class NLP:
         """Every stage's named outputs at ``x``: {stage: {output: (count, ...) array}}."""
         out = {}
         for stage in self.stages:
-            values = self.readouts[stage.name](x[stage.index], p, stage.data)
+            values = self.readouts[stage.name](x[stage.index], p[:self.form.spec.size], stage.data)  # not budgets'
             values = values if isinstance(values, (list, tuple)) else [values]
             out[stage.name] = {k: np.array(v).T for k, v in zip(self.readouts[stage.name].name_out(), values)}
         return out
@@ -90,7 +93,7 @@ def structure(task: Task) -> tuple:
     return (task.N, task.grid, len(task.start), task.contacts, task.ground, tuple(t.structure() for t in task.terms))
 
 
-def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, parallel, log) -> NLP:
+def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, parallel, log, budgets=0) -> NLP:
     t0 = time.perf_counter()
     form = Formulation(model, task, contacts, inactive, pseudo_static, scheme.parameters)
     variables = form.contact.variables(form.points.n_forces)
@@ -99,7 +102,8 @@ def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, par
     functions = {stage.name: stage.functions() for stage in stages}
     if compiled:
         functions = compile_functions(functions, log=log)
-    block = BlockNLP(layout.n_variables, form.spec.size, stages, functions, parallel=parallel)
+    block = BlockNLP(layout.n_variables, form.spec.size, stages, functions, parallel=parallel, budgets=budgets,
+                     weights=budgeting.weight_indices(form) if budgets else ())
     readouts = {stage.name: stage.readout() for stage in stages}
     modelled = next(stage.readout(["modelled"]) for stage in stages if "modelled" in stage.outputs)
     return NLP(form, scheme, layout, stages, block, readouts, modelled, time.perf_counter() - t0)
@@ -127,7 +131,9 @@ class Problem:
     backend
         Dynamics backend of the humanoid, ignored when ``model`` is given.
     transcription
-        The scheme (``ocp.transcriptions``): ``"midpoint"``.
+        The scheme (``ocp.transcriptions``): a name (``"midpoint"``, ``"hermite_simpson"``,
+        ``"multibody"``, ``"multiple_shooting"``) or a scheme built with options, e.g.
+        ``MultipleShooting(substeps=64)``.
     contacts
         ``"embedded"`` (forces inside the equations of motion) or ``"augmented"`` (forces as NLP
         variables tied to the contact model, Section 5.2.2).
@@ -145,11 +151,15 @@ class Problem:
         Extra Ipopt options.
     verbose
         Print Ipopt's iteration log.
+    budgets
+        Rows bounding totals of cost terms over the horizon (:mod:`ocp.budget`), built into the
+        dynamic phase; each solve then gives that many ``budget=[Budget(...), ...]``.
     """
 
-    def __init__(self, task: str | Task, backend: str = "closed_form", transcription: str = "midpoint",
+    def __init__(self, task: str | Task, backend: str = "closed_form", transcription="midpoint",
                  contacts: str = "augmented", inactive: str = "minimal", model: robot.Model | None = None,
-                 compiled: bool = True, parallel: int = 1, ipopt: dict | None = None, verbose: bool = False):
+                 compiled: bool = True, parallel: int = 1, ipopt: dict | None = None, verbose: bool = False,
+                 budgets: int = 0):
         if isinstance(task, str):
             from ocp.humanoid import humanoid_task
 
@@ -159,11 +169,14 @@ class Problem:
         self.model = model or robot.humanoid(backend)
         self.task = task
         self.scheme = make_transcription(transcription)
+        if hasattr(self.scheme, "for_task"):  # options the scheme settles from the task (sub-steps)
+            self.scheme = self.scheme.for_task(task)
         contact_formulation(contacts)  # names an unknown one before anything is built
         check_policy(inactive)
         check_task(self.model, task)
         self.contacts, self.inactive, self.compiled, self.parallel = contacts, inactive, compiled, parallel
         self.ipopt = check_ipopt(ipopt or {})
+        self.budgets = budgeting.check_count(budgets)
         self.verbose = verbose
 
     def layout(self) -> Layout:
@@ -179,8 +192,8 @@ class Problem:
         return self.scheme
 
     def _key(self, pseudo_static: bool) -> tuple:
-        return (id(self.model), structure(self.task), self.scheme_of(pseudo_static).name, self.contacts,
-                self.inactive, pseudo_static, self.compiled, self.parallel)
+        return (id(self.model), structure(self.task), scheme_key(self.scheme_of(pseudo_static)), self.contacts,
+                self.inactive, pseudo_static, self.compiled, self.parallel, 0 if pseudo_static else self.budgets)
 
     def nlp(self, pseudo_static: bool) -> NLP:
         """The built NLP of one phase, from the process-wide cache when its structure was built."""
@@ -188,7 +201,8 @@ class Problem:
         if key not in _CACHE:
             _MODELS[id(self.model)] = self.model
             _CACHE[key] = _build(self.model, self.task, self.scheme_of(pseudo_static), self.contacts, self.inactive,
-                                 pseudo_static, self.compiled, self.parallel, log=print if self.verbose else None)
+                                 pseudo_static, self.compiled, self.parallel, log=print if self.verbose else None,
+                                 budgets=0 if pseudo_static else self.budgets)
         return _CACHE[key]
 
     def with_values(self, weights=None, contact: ContactModel | None = None, foot=None, start=None, goal=None,
@@ -207,7 +221,9 @@ class Problem:
     def solve(self, weights=None, contact: ContactModel | None = None, foot=None, start=None, goal=None,
               T: float | None = None, q_lower=None, q_upper=None, initial_guess: Result | None = None,
               warm_start: bool = False, pseudo_static: bool = True, task: Task | None = None,
-              fidelity: bool = True, refine: float | None = None, max_intervals: int = 1000) -> Result:
+              fidelity: bool = True, refine: float | None = None, max_intervals: int = 1000,
+              budget=None, start_velocity=None, goal_velocity=None, goal_node: int | None = None,
+              iterate: dict | None = None, clock=None) -> Result:
         """Solve with new values (each None keeps the task's) and return a :class:`Result`.
 
         Parameters
@@ -219,7 +235,8 @@ class Problem:
         start, goal, T, q_lower, q_upper
             End postures (rad), horizon (s), joint bounds (rad).
         initial_guess
-            A Result of the same N to start from, instead of the linear interpolation.
+            A Result of the same N to start from, instead of the linear interpolation, or
+            {block name: time-major array} (``q`` and ``v``, say; the other blocks as usual).
         warm_start
             Start the dynamic stage of PS+D from the pseudo-static multipliers as well as its
             primal solution, with a small initial barrier parameter.
@@ -233,7 +250,29 @@ class Problem:
         refine, max_intervals
             Refine the grid until every interval's re-integration error is within ``refine`` rad,
             with at most ``max_intervals`` intervals (:mod:`ocp.refine`).
+        budget
+            One :class:`ocp.budget.Budget` per budget row the Problem was built with.
+        start_velocity, goal_velocity, goal_node
+            A start and a goal that are not at rest (rad/s, (nq,)); the goal reached at node
+            ``goal_node`` and held to the last node (re-planning, :mod:`ocp.mpc`; schemes whose
+            ``bounds`` take them: the midpoint rule).
+        iterate
+            {"x", "lam_x", "lam_g"}: the dynamic phase's primal-dual start (flat NLP vectors of
+            ``self.nlp(False)``, e.g. a previous solve's shifted ``result.iterate``), with the
+            :data:`WARM_START` settings. Every Result has ``result.iterate`` (the last phase's
+            point; kept in memory only).
+        clock
+            (s0, scale): the time-varying terms read s0 + scale t / T (a re-plan over part of a
+            task, :mod:`ocp.mpc`); for a scheme built with ``clock=True``.
         """
+        moving = {k: v for k, v in (("start_velocity", start_velocity), ("goal_velocity", goal_velocity),
+                                    ("goal_node", goal_node)) if v is not None}
+        if refine is not None and (moving or iterate is not None):
+            raise ValueError("refine does not take start_velocity, goal_velocity, goal_node or iterate")
+        if moving and "start_velocity" not in inspect.signature(self.scheme.bounds).parameters:
+            raise ValueError(f"the {self.scheme.name} transcription does not take {', '.join(moving)}")
+        if refine is not None and self.budgets:
+            raise ValueError("refine does not take budgets: refine without them, or solve the refined task")
         if refine is not None:
             from ocp.refine import refine as refined
 
@@ -247,14 +286,22 @@ class Problem:
         elif structure(task) != structure(self.task):
             raise ValueError(f"task {task.name!r} has another structure than the built one: build a new Problem")
         check_task(self.model, task)
-        if initial_guess is not None and not isinstance(initial_guess, Result):
-            raise ValueError(f"initial_guess must be a Result or None, got {type(initial_guess).__name__}")
-        if initial_guess is not None and initial_guess.q.shape[0] != task.N + 1:
-            raise ValueError(f"initial_guess has {initial_guess.q.shape[0] - 1} intervals, the problem {task.N}")
+        if hasattr(self.scheme, "check"):
+            self.scheme.check(task)
+        if initial_guess is not None and not isinstance(initial_guess, (Result, dict)):
+            raise ValueError(f"initial_guess must be a Result, a dict of blocks or None, got {type(initial_guess).__name__}")
+        known = initial_guess.blocks() if isinstance(initial_guess, Result) else initial_guess
+        if known is not None:
+            if np.ndim(known.get("q")) != 2:
+                raise ValueError("initial_guess must hold the joint angles 'q', shape (N + 1, nq)")
+            if np.shape(known["q"])[0] != task.N + 1:
+                raise ValueError(f"initial_guess has {np.shape(known['q'])[0] - 1} intervals, the problem {task.N}")
         lower, upper = joint_bounds(self.model, task)
-        options = {"transcription": self.scheme.name, "contacts": self.contacts, "inactive": self.inactive,
+        options = {"transcription": self.scheme.name, "transcription_options": scheme_options(self.scheme),
+                   "contacts": self.contacts, "inactive": self.inactive,
                    "pseudo_static": pseudo_static, "warm_start": warm_start, "N": task.N, "T": task.T,
                    "ipopt": {**IPOPT_DEFAULTS, **self.ipopt}, "compiled": self.compiled}
+        options.update({k: np.asarray(v).tolist() for k, v in moving.items()})  # a re-plan says where it started
 
         phases, x, duals, nlp, sol, previous = [], None, None, None, None, None
         kinds = [("pseudo_static", True), ("dynamic", False)] if pseudo_static else [("dynamic", False)]
@@ -262,24 +309,38 @@ class Problem:
             t0 = time.perf_counter()
             cached = self._key(static) in _CACHE
             nlp = self.nlp(static)
+            if iterate is not None and not static:  # a previous solve's primal-dual point (ocp.mpc)
+                duals = {"lam_x0": iterate["lam_x"], "lam_g0": iterate["lam_g"]}
             ipopt = {**WARM_START, **self.ipopt} if duals is not None else self.ipopt
             solver = nlp.solver(_solver_options(self.verbose, ipopt), f"{task.name}_{name}")
             scheme = nlp.scheme
-            p = nlp.form.spec.pack(nlp.form.parameter_values(task, scheme.parameter_values(task)))
-            lbx, ubx = scheme.bounds(nlp.layout, lower, upper, task.start, task.goal)
+            values = scheme.parameter_values(task)
+            if clock is not None:
+                if "clock" not in values:
+                    raise ValueError(f"clock needs a scheme built with clock=True, not {scheme.name} without it")
+                values["clock"] = tuple(float(c) for c in clock)
+            p = nlp.form.spec.pack(nlp.form.parameter_values(task, values))
+            extra, lbg, ubg = budgeting.values(nlp.block, task, budget if nlp.block.budgets else None)
+            lbx, ubx = scheme.bounds(nlp.layout, lower, upper, task.start, task.goal, **moving)
+            lbx, ubx = limit_bounds(nlp.layout, lbx, ubx, self.model, task)  # torque and speed limits, motors
             if x is None:
-                x0 = self._guess(nlp, task, p, initial_guess.blocks() if initial_guess is not None else None)
+                x0 = self._guess(nlp, task, p, known)
             elif previous.layout == nlp.layout:
                 x0 = x
             else:  # the previous phase ran another scheme: carry over the blocks both have
                 x0 = self._guess(nlp, task, p, previous.layout.unpack(x))
+            if iterate is not None and not static:
+                x0 = np.asarray(iterate["x"], dtype=float)
+                if x0.shape != (nlp.layout.n_variables,) or np.size(duals["lam_g0"]) != nlp.block.ng:
+                    raise ValueError(f"iterate has {x0.size} variables and {np.size(duals['lam_g0'])} constraint "
+                                     f"multipliers, the problem {nlp.layout.n_variables} and {nlp.block.ng}")
             setup = time.perf_counter() - t0
             if self.verbose:
                 print(f"== {task.name}: {name.replace('_', '-')} stage, {nlp.layout.n_variables} variables, "
                       f"{nlp.block.ng} constraints ({'cached' if cached else f'built in {nlp.build_time:.1f} s'}) ==",
                       flush=True)
             t1 = time.perf_counter()
-            sol = _run(solver, x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=nlp.block.lbg, ubg=nlp.block.ubg, **(duals or {}))
+            sol = _run(solver, x0=x0, p=np.concatenate([p, extra]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **(duals or {}))
             wall_time = time.perf_counter() - t1
             stats = solver.stats()
             x, previous = np.array(sol["x"]).ravel(), nlp
@@ -295,12 +356,18 @@ class Problem:
             if not phases[-1].success:
                 break  # a failed stage is reported, never used to warm-start the next
         result = _result(self.model, task, nlp, x, p, np.array(sol["g"]).ravel(), lbx, ubx, phases, options)
+        if nlp.block.budgets:  # the budgets' totals, and whether they hold
+            rows, notes = budgeting.report(budget, np.array(sol["g"]).ravel())
+            result.validation["budgets"] = rows
+            result.validation["notes"] += notes
+            result.validation["ok"] = result.validation["ok"] and not notes
         result.phases[0].build_time += time.perf_counter() - t_start - sum(
             ph.wall_time + ph.build_time for ph in phases)  # the readout, counted once
         if fidelity:
             from ocp import fidelity as check
 
             result.validation["fidelity"] = check.check(result, self.model)
+        result.iterate = {"x": x, "lam_x": np.array(sol["lam_x"]).ravel(), "lam_g": np.array(sol["lam_g"]).ravel()}
         return result
 
     def _guess(self, nlp: NLP, task: Task, p: np.ndarray, known: dict | None) -> np.ndarray:

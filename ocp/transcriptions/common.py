@@ -38,16 +38,35 @@ def steps(task, N: int) -> tuple[np.ndarray, np.ndarray]:
     return nodes, np.diff(nodes) * N
 
 
-def bounds(layout: Layout, lower, upper, start, goal, joints=("q",)) -> tuple[np.ndarray, np.ndarray]:
-    """Joint bounds on the ``joints`` blocks; start and goal fixed, at rest; everything else free."""
+def bounds(layout: Layout, lower, upper, start, goal, joints=("q",), start_velocity=None, goal_velocity=None,
+           goal_node: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Joint bounds on the ``joints`` blocks; start and goal fixed; everything else free.
+
+    The start and the goal are at rest unless ``start_velocity`` / ``goal_velocity`` (rad/s,
+    (nq,)) say otherwise (a re-plan from a measured, moving state; a goal on a moving plan). The
+    goal is reached at the last node, or at node ``goal_node`` (1 ... N) and held from there to
+    the last node (a receding horizon that has passed the task's end: the remaining nodes stay at
+    the goal, with the goal's velocity, which must then be zero).
+    """
+    N = layout.sizes["q"][0] - 1
     lo = {b.name: np.full(b.shape, -np.inf) for b in layout.blocks}
     hi = {b.name: np.full(b.shape, np.inf) for b in layout.blocks}
     for name in joints:
         lo[name][:], hi[name][:] = lower, upper
+    end = N if goal_node is None else int(goal_node)
+    if not 1 <= end <= N:
+        raise ValueError(f"goal_node must be a node from 1 to {N}, got {goal_node}")
+    v0 = np.zeros(layout.sizes["v"][1]) if start_velocity is None else np.asarray(start_velocity, dtype=float)
+    v1 = np.zeros(layout.sizes["v"][1]) if goal_velocity is None else np.asarray(goal_velocity, dtype=float)
+    for name, value in (("start_velocity", v0), ("goal_velocity", v1)):
+        if value.shape != (layout.sizes["v"][1],) or not np.all(np.isfinite(value)):
+            raise ValueError(f"{name} must be {layout.sizes['v'][1]} finite rates (rad/s), got {value}")
+    if end < N and np.any(v1 != 0):
+        raise ValueError("a goal held from goal_node to the last node must be at rest (goal_velocity zero)")
     lo["q"][0] = hi["q"][0] = start
-    lo["q"][-1] = hi["q"][-1] = goal
+    lo["q"][end:] = hi["q"][end:] = goal
     for arr in (lo, hi):
-        arr["v"][0] = arr["v"][-1] = 0.0
+        arr["v"][0], arr["v"][end:] = v0, v1
     return layout.pack(lo), layout.pack(hi)
 
 

@@ -27,11 +27,33 @@ NODES, INTERVALS = "nodes", "intervals"
 
 
 class Midpoint:
+    """The midpoint rule.
+
+    Parameters
+    ----------
+    clock
+        Give the NLP a ``clock`` parameter [s0, scale]: the task's time-varying terms (the
+        relaxed hand height) then read s0 + scale * t / T instead of t / T, so that a re-plan
+        over part of a task (:mod:`ocp.mpc`) weighs each instant as the whole task does.
+    """
+
     name = "midpoint"
     parameters = {"dt": 1}
+    clock = False  # (class defaults: the multibody scheme builds on this one without a clock)
+
+    def __init__(self, clock: bool = False):
+        if not isinstance(clock, bool):
+            raise ValueError(f"clock must be True or False, got {clock!r}")
+        if clock:
+            self.clock, self.parameters = True, {"dt": 1, "clock": 2}
+            self.key, self.options = ("midpoint", "clock"), {"clock": True}
 
     def parameter_values(self, task) -> dict:
-        return {"dt": task.T / task.N}
+        return {"dt": task.T / task.N, **({"clock": (0.0, 1.0)} if self.clock else {})}
+
+    def _time(self, form, s):
+        """What the terms read as t / T at the grid's fraction ``s``."""
+        return form.params["clock"][0] + form.params["clock"][1] * s if self.clock else s
 
     def layout(self, nq: int, N: int, variables: dict[str, tuple[int, int]]) -> Layout:
         blocks = [Block("q", (N + 1, nq), NODES), Block("v", (N + 1, nq), NODES), Block("u", (N, nq), INTERVALS)]
@@ -56,7 +78,7 @@ class Midpoint:
         s, hs = ca.SX.sym("s"), ca.SX.sym("h")  # t / T at the midpoint, the interval's relative length
         dt = step * hs
         qm, vm, am = (q0 + q1) / 2, (v0 + v1) / 2, (v1 - v0) / dt
-        at = form.interval(qm, vm, am, u, variables, s)
+        at = form.interval(qm, vm, am, u, variables, self._time(form, s))
         rows = [("dynamics", at["dynamics"], 0.0, 0.0), ("kinematics", q1 - q0 - vm * dt, 0.0, 0.0)]
         rows += at["constraints"]
         g, lbg, ubg = stack(rows)
@@ -75,7 +97,7 @@ class Midpoint:
 
         # The node: z = [q_k, v_k], d = [t_k / T, its quadrature weight].
         q, v, s, w = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("s"), ca.SX.sym("w")
-        node_costs, node_rows = form.state(q, v, s)
+        node_costs, node_rows = form.state(q, v, self._time(form, s))
         g, lbg, ubg = node_bounds(node_rows, N)
         costs = {f"cost:{k}": v * (step * w) for k, v in node_costs.items()}
         node = Stage(
@@ -86,9 +108,12 @@ class Midpoint:
         )
         return [interval, node]
 
-    def bounds(self, layout: Layout, lower, upper, start, goal) -> tuple[np.ndarray, np.ndarray]:
-        """Joint bounds on every node; start and goal fixed, at rest; everything else free."""
-        return bounds(layout, lower, upper, start, goal)
+    def bounds(self, layout: Layout, lower, upper, start, goal, start_velocity=None, goal_velocity=None,
+               goal_node=None) -> tuple[np.ndarray, np.ndarray]:
+        """Joint bounds on every node; start and goal fixed, at rest unless their velocities are
+        given, the goal held from ``goal_node`` on if given (:func:`common.bounds`)."""
+        return bounds(layout, lower, upper, start, goal, start_velocity=start_velocity, goal_velocity=goal_velocity,
+                      goal_node=goal_node)
 
     def initial_guess(self, layout: Layout, start, goal, T: float, nodes=None) -> dict[str, np.ndarray]:
         """Section 4.1.4: joint angles interpolated linearly, their constant rate, zero torques."""

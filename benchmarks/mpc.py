@@ -1,0 +1,86 @@
+"""Re-plan times of the closed loop (issue 10): supine to standing pushed on the trunk.
+
+Plans the task (Pinocchio, PS+D, augmented, minimal, N intervals), then simulates it pushed and
+re-planned every period by :func:`ocp.mpc.closed_loop` for each horizon, and prints and writes
+(BENCHMARKS.md, section "mpc") the p50, p95 and largest re-plan wall time, the iterations, and
+how each run ended, with the open loop's end.
+
+    python benchmarks/mpc.py [--N 200] [--horizons 40,full] [--push trunk,-80,0,2.5,0.2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from datetime import date
+
+import numpy as np
+
+import robot
+from ocp import mpc
+from ocp.humanoid import humanoid_task
+from ocp.problem import Problem
+from ocp.simulate import parse_push
+
+sys.path.insert(0, os.path.dirname(__file__))
+from sections import machine, write_section  # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--N", type=int, default=200)
+    parser.add_argument("--horizons", default="40,full", help="comma-separated intervals, or full (the remainder)")
+    parser.add_argument("--push", default="trunk,-80,0,2.5,0.2")
+    args = parser.parse_args()
+    push = parse_push(args.push)
+    horizons = [None if h == "full" else int(h) for h in args.horizons.split(",")]
+
+    model = robot.humanoid("pinocchio")
+    plan = Problem(humanoid_task("supine_to_standing").with_options(N=args.N), model=model).solve(fidelity=False)
+    if not plan.success:
+        print(f"the plan failed: {plan.failure}", file=sys.stderr)
+        return 1
+    load = os.getloadavg()[0]
+    rows, opened = [], None
+    for horizon in horizons:
+        t0 = time.perf_counter()
+        runs = mpc.closed_loop(plan, model, push=push, horizon=horizon, open_loop=opened is None,
+                               log=lambda line: print(line, flush=True) if not line.startswith("period") or
+                               line.split()[1].endswith("0") else None)
+        opened = opened or runs.get("open_loop")
+        closed = runs["closed_loop"]
+        m = closed.validation["mpc"]
+        its = [p["iterations"] for p in m["periods"]]
+        rows.append((horizon, closed, m, its, time.perf_counter() - t0))
+    lines = [
+        "## Closed loop: re-plan times",
+        "",
+        f"`python benchmarks/mpc.py --N {args.N} --horizons {args.horizons} --push {args.push}` on {date.today()}; "
+        f"{machine()}; load average {load:.1f} when it started (the machine is shared: times are wall times).",
+        f"supine → standing planned at N = {args.N} (a re-plan every {1000 * plan.t[-1] / args.N:.0f} ms), pushed "
+        f"{push.describe()}, simulated for T + 1 s; every period one Ipopt re-solve warm-started from the shifted "
+        "previous solution (primal and dual).",
+        "",
+        "| horizon | p50 (ms) | p95 (ms) | max (ms) | iterations p50 / max | re-plans | end of the run |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for horizon, closed, m, its, _ in rows:
+        label = "the remainder (N intervals)" if horizon is None else f"{horizon} intervals ({horizon * plan.t[-1] / args.N:g} s)"
+        lines.append(f"| {label} | {1000 * m['p50']:.0f} | {1000 * m['p95']:.0f} | {1000 * m['max']:.0f} | "
+                     f"{int(np.median(its))} / {max(its)} | {len(its)} | {mpc.summary(closed).split(';')[0]} |")
+    sim = opened.validation["simulation"]
+    fail = sim["failure"]
+    lines += ["", "The open loop (the plan's torques replayed under the same push): "
+                  + (f"fails at t = {fail['time']:.2f} s ({fail['what']})." if fail else
+                     f"ends {math.degrees(max(sim['final_angle_errors'])):.1f} deg from the goal.")]
+    text = "\n".join(lines)
+    print(text)
+    write_section("mpc", text)
+    return 0 if all(r[1].success for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,238 @@
+"""Receding-horizon re-planning: the plan re-solved from the simulated state every control period.
+
+:class:`Replanner` is a controller for :func:`ocp.simulate.run`. Every control period (the
+plan's time step, T / N) it takes the measured state (q, v), re-solves a
+:class:`ocp.problem.Problem` of the task's structure with that state as its start
+(``start_velocity``) and applies the first interval's torques for one period. The re-plan's
+intervals have the plan's length, so that the previous solution, shifted by one interval, is
+the next one's start, primal and dual (``iterate``: x, lam_x, lam_g, with Ipopt's warm-start
+settings); the first re-plan starts from the plan itself.
+
+Horizons (``horizon``, intervals):
+
+- None (default): the whole task. The re-plan at period k has N intervals and reaches the goal at
+  rest at node N - k (the task's shrinking remainder), holding it over the nodes after that
+  (``goal_node``); once fewer than ``min_intervals`` remain, the goal is reached at node
+  ``min_intervals``, so that a push near the end still leaves time to recover.
+- H < N: a shorter NLP of H intervals. While the task's end is beyond the horizon, the re-plan
+  ends on the plan's state at t + H dt (``goal`` and ``goal_velocity``); then as above.
+
+The simulator pauses while a re-plan runs (its torques act from the period's start: the
+computation delay is not modelled); each re-plan's wall time is recorded.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ocp import simulate
+from ocp.formulation import joint_bounds
+from ocp.problem import Problem
+from ocp.result import Result
+from ocp.transcriptions import Midpoint
+
+MIN_INTERVALS = 10  # the goal is never asked for sooner than this many intervals ahead
+SETTLE = 1.0  # s the runs go on after the task's end, holding the goal
+BOUND_SLACK = math.radians(2.0)  # rad: how far past a joint limit a measured angle may be
+
+
+def shift(nlp, iterate: dict) -> dict:
+    """A primal-dual point of ``nlp`` moved one interval later: every time-major block (and its
+    bound multipliers) and every stage's constraint multipliers drop their first entry and
+    repeat their last."""
+    layout = nlp.layout
+
+    def blocks(vector):
+        values = layout.unpack(np.asarray(vector, dtype=float))
+        return layout.pack({k: np.concatenate([v[1:], v[-1:]]) for k, v in values.items()})
+
+    parts, row = [], 0
+    lam_g = np.asarray(iterate["lam_g"], dtype=float)
+    for stage in nlp.stages:  # BlockNLP orders g stage by stage, piece by piece
+        ng, K = stage.g.numel(), stage.count
+        piece = lam_g[row:row + ng * K].reshape(K, ng)
+        parts.append(np.concatenate([piece[1:], piece[-1:]]).ravel())
+        row += ng * K
+    parts.append(lam_g[row:])  # budget rows, if any, are not time-major
+    return {"x": blocks(iterate["x"]), "lam_x": blocks(iterate["lam_x"]), "lam_g": np.concatenate(parts)}
+
+
+def _along(plan: Result, k: int, n: int) -> dict:
+    """The plan's blocks over its intervals k ... k + n (nodes k ... k + n), held at its end."""
+    N = plan.q.shape[0] - 1
+    nodes = np.minimum(np.arange(k, k + n + 1), N)
+    steps = np.minimum(np.arange(k, k + n), N - 1)
+    v = plan.v[nodes].copy()
+    v[nodes == N] = 0.0
+    return {"q": plan.q[nodes], "v": v, "u": plan.u[steps], "forces": plan.forces[steps]}
+
+
+class Replanner:
+    """The receding-horizon controller of a plan (see the module).
+
+    Parameters
+    ----------
+    plan
+        The successful Result to follow (uniform grid); its task, N and T.
+    model
+        Its robot.Model.
+    horizon
+        Intervals of each re-plan, or None for the task's remainder (N intervals).
+    min_intervals
+        The goal is asked for at least this many intervals ahead.
+    contacts, inactive
+        The plan's contact formulation and policy.
+    log
+        Called with one line per period (None: quiet).
+    """
+
+    def __init__(self, plan: Result, model, horizon: int | None = None, min_intervals: int = MIN_INTERVALS,
+                 contacts: str | None = None, inactive: str | None = None, log=None):
+        task = plan.definition
+        if task is None or task.grid is not None:
+            raise ValueError("re-planning needs a Result with its task, on a uniform grid")
+        self.plan, self.model, self.N = plan, model, task.N
+        self.dt = task.T / task.N
+        self.horizon = self.N if horizon is None else int(horizon)
+        if not 1 <= self.horizon <= self.N:
+            raise ValueError(f"horizon must be 1 ... {self.N} intervals (the plan's N), got {horizon}")
+        self.min_intervals = max(1, min(int(min_intervals), self.horizon))
+        self.task = task.with_options(N=self.horizon, T=self.horizon * self.dt)
+        # A clock keeps each re-plan's time-varying terms on the task's time (the relaxed hand height).
+        self.problem = Problem(self.task, model=model, transcription=Midpoint(clock=True),
+                               contacts=contacts or plan.options.get("contacts", "augmented"),
+                               inactive=inactive or plan.options.get("inactive", "minimal"))
+        self.lower, self.upper = joint_bounds(model, self.task)
+        self.log = log
+        self.previous: dict | None = None  # the last re-plan's iterate
+        self.records: list[dict] = []
+
+    def targets(self, k: int) -> dict:
+        """The re-plan's goal at period k: the plan's state at the horizon's end, or the task's
+        goal at rest at node max(N - k, min_intervals) (None: the last node)."""
+        remaining = self.N - k
+        if remaining > self.horizon:
+            # (clipped: Ipopt leaves the plan up to 1e-8 relatively outside its bounds)
+            return {"goal": np.clip(self.plan.q[k + self.horizon], self.lower, self.upper),
+                    "goal_velocity": self.plan.v[k + self.horizon], "goal_node": None}
+        node = max(remaining, self.min_intervals)
+        return {"goal": np.asarray(self.task.goal), "goal_velocity": None,
+                "goal_node": None if node >= self.horizon else node}
+
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        k = int(round(t / self.dt))
+        # The plan runs along joint limits (the elbow's 360 deg) and the simulated joints have no
+        # stops: a measured angle slightly past its limit widens that limit for this re-plan only
+        # (recorded); one further past it than BOUND_SLACK ends the run.
+        excess = np.maximum(self.lower - q, q - self.upper)
+        if excess.max() > BOUND_SLACK:
+            j = int(np.argmax(excess))
+            raise simulate.Violation(t, f"the measured q_{j + 1} = {math.degrees(q[j]):.1f} deg is "
+                                        f"{math.degrees(excess[j]):.1f} deg outside its bounds "
+                                        f"[{math.degrees(self.lower[j]):.0f}, {math.degrees(self.upper[j]):.0f}] deg")
+        aim = self.targets(k)
+        aim["clock"] = (k / self.N, self.horizon / self.N)
+        aim["q_lower"], aim["q_upper"] = np.minimum(self.lower, q), np.maximum(self.upper, q)
+        t0 = time.perf_counter()
+        result = self._solve(q, v, aim, k)
+        u, status, iterations, success = result.u[0], result.status, result.iterations, result.success
+        elapsed = time.perf_counter() - t0
+        self.records.append({"time": t, "solve_time": elapsed, "iterations": iterations, "status": status,
+                             "success": bool(success), "bound_excess": float(max(excess.max(), 0.0))})
+        if self.log:
+            self.log(f"period {k:3d}  t = {t:5.2f} s  {iterations:3d} it  {1000 * elapsed:6.1f} ms  {status}")
+        if not success:  # never apply the torques of a failed re-plan
+            raise simulate.Violation(t, f"the re-plan failed: {result.failure}")
+        return np.asarray(u, dtype=float)
+
+    def _solve(self, q, v, aim, k) -> Result:
+        if self.previous is None:
+            guess, iterate = _along(self.plan, k, self.horizon), None
+            guess["q"][0], guess["v"][0] = q, v
+        else:
+            guess, iterate = None, shift(self.problem.nlp(False), self.previous)
+        result = self.problem.solve(start=q, start_velocity=v, goal=aim["goal"], goal_velocity=aim["goal_velocity"],
+                                    goal_node=aim["goal_node"], q_lower=aim["q_lower"], q_upper=aim["q_upper"],
+                                    clock=aim["clock"], initial_guess=guess, iterate=iterate,
+                                    pseudo_static=False, fidelity=False)
+        if result.success:
+            self.previous = result.iterate
+        return result
+
+    def report(self) -> dict:
+        """The re-plans for a Result's validation: settings, and per period its time (s), wall
+        time (s), iterations, status; p50, p95 and max wall times (s)."""
+        times = np.array([r["solve_time"] for r in self.records])
+        stats = {f"p{p}": float(np.percentile(times, p)) for p in (50, 95)} if times.size else {}
+        return {"mode": "ipopt", "horizon": self.horizon, "min_intervals": self.min_intervals, "period": self.dt,
+                "periods": self.records, **stats, "max": float(times.max()) if times.size else math.nan,
+                "failed": sum(not r["success"] for r in self.records)}
+
+
+class OpenLoop:
+    """The plan's torques, interval by interval; its last ones after its end."""
+
+    def __init__(self, plan: Result):
+        self.plan, self.dt = plan, plan.t[-1] / (plan.q.shape[0] - 1)
+
+    def __call__(self, t, q, v):
+        return self.plan.u[min(int(round(t / self.dt)), self.plan.u.shape[0] - 1)]
+
+
+def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon: int | None = None,
+                settle: float = SETTLE, sample: float = simulate.SAMPLE,
+                tol: float = simulate.TOL, open_loop: bool = True, log=None) -> dict[str, Result]:
+    """Simulate ``plan`` under ``push`` re-planned every period, and (``open_loop``) replayed.
+
+    Returns {"closed_loop": Result, "open_loop": Result} of the simulated motions, each over
+    the plan's T plus ``settle`` s (or until it failed); the closed loop's validation has the
+    re-plans under "mpc" (:meth:`Replanner.report`).
+    """
+    if not plan.success:
+        raise ValueError(f"the plan of {plan.task} did not succeed ({plan.failure}): nothing to follow")
+    if not settle >= 0:
+        raise ValueError(f"settle must be >= 0 s, got {settle}")
+    task = plan.definition
+    inactive = plan.options.get("inactive", "minimal")
+    sim = simulate.Simulation(model, task, push=push, inactive=inactive, sample=sample, tol=tol)
+    x0 = np.concatenate([plan.q[0], plan.v[0]])
+    period = task.T / task.N
+    duration = task.T + settle
+    out = {}
+    controller = Replanner(plan, model, horizon=horizon, log=log)
+    if log:
+        log(f"closed loop: {task.name}, {'no push' if push is None else push.describe()}, re-planning every "
+            f"{1000 * period:.0f} ms (Ipopt, horizon {controller.horizon} intervals)")
+    trace = simulate.run(sim, x0, controller, period, duration, log=log)
+    out["closed_loop"] = simulate.to_result(sim, trace, extra={"mpc": controller.report()})
+    if open_loop:
+        trace = simulate.run(sim, x0, OpenLoop(plan), period, duration)
+        out["open_loop"] = simulate.to_result(sim, trace)
+        if log:
+            log(f"open loop: {summary(out['open_loop'])}")
+    if log:
+        log(f"closed loop: {summary(out['closed_loop'])}")
+    return out
+
+
+def summary(result: Result) -> str:
+    """One line: whether a simulated run stood up, or when and why it failed; its re-plan times."""
+    sim = result.validation["simulation"]
+    errors = np.degrees(sim["final_angle_errors"])
+    if sim["failure"]:
+        text = f"FAILED at t = {sim['failure']['time']:.2f} s ({sim['failure']['what']})"
+    else:
+        text = (f"{'stands' if result.success else 'does not stand'}: joints {', '.join(f'{e:.2f}' for e in errors)} "
+                f"deg from the goal, rates up to {np.degrees(max(sim['final_rates'])):.2f} deg/s at t = "
+                f"{sim['duration']:.2f} s")
+    mpc = result.validation.get("mpc")
+    if mpc and mpc["periods"]:
+        text += (f"; {len(mpc['periods'])} re-plans: p50 {1000 * mpc['p50']:.0f} ms, p95 {1000 * mpc['p95']:.0f} ms, "
+                 f"max {1000 * mpc['max']:.0f} ms")
+    return text
+
+
+__all__ = ["OpenLoop", "Replanner", "closed_loop", "shift", "summary"]

@@ -1,0 +1,121 @@
+"""Receding-horizon re-planning: a short closed loop tracks its plan and recovers from a push."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import robot
+from ocp import mpc
+from ocp.cli import BAD_INPUT, main
+from ocp.humanoid import foot_of, humanoid_task
+from ocp.problem import Problem
+from ocp.result import Result
+from ocp.simulate import GOAL_TOL, Push
+from ocp.transcriptions import Midpoint
+
+
+@pytest.fixture(scope="module")
+def plan():
+    """Standing, raising the arms by 40 degrees in 1 s, N = 20: a short plan to follow."""
+    from robot import postures
+
+    base = humanoid_task("supine_to_standing")
+    raised = np.array(base.goal)
+    raised[3] += np.radians(40)
+    goal, _ = postures.nearest_feasible(robot.humanoid("closed_form"), raised, base.contacts, base.contact,
+                                        foot_of(base))
+    task = base.with_options(name="raise_arms", start=base.goal, goal=tuple(goal), N=20, T=1.0)
+    result = Problem(task, model=robot.humanoid("pinocchio")).solve(fidelity=False)
+    assert result.success, result.summary()
+    return result
+
+
+def _deviation(plan, run) -> float:
+    """Largest joint-angle gap (rad) between a run and the plan (held at its end)."""
+    planned = plan.sample(np.clip(run.t, 0, plan.t[-1]), names=("q",))["q"]
+    return float(np.abs(planned - run.q).max())
+
+
+def test_the_shift_moves_every_stage_one_interval_later(models, rng):
+    """The constraints of the shifted point are the original's one piece later: the shift reads
+    the NLP's row order right (BlockNLP: stage by stage, piece by piece)."""
+    task = humanoid_task("supine_to_standing").with_options(N=6)
+    problem = Problem(task, model=models["pinocchio"], transcription=Midpoint(clock=True))
+    nlp = problem.nlp(False)
+    x = rng.normal(size=nlp.layout.n_variables)
+    p = nlp.form.spec.pack(nlp.form.parameter_values(task, problem.scheme.parameter_values(task)))
+    g = ca.Function("g", [nlp.block.problem["x"], nlp.block.problem["p"]], [nlp.block.problem["g"]])
+    shifted = mpc.shift(nlp, {"x": x, "lam_x": x, "lam_g": np.arange(nlp.block.ng, dtype=float)})
+    before, after = np.array(g(x, p)).ravel(), np.array(g(shifted["x"], p)).ravel()
+    row = 0
+    for stage in nlp.stages:
+        ng, K = stage.g.numel(), stage.count
+        b, a = before[row:row + ng * K].reshape(K, ng), after[row:row + ng * K].reshape(K, ng)
+        np.testing.assert_allclose(a[:-1], b[1:], rtol=1e-10, atol=1e-10)
+        lam = shifted["lam_g"][row:row + ng * K].reshape(K, ng)
+        np.testing.assert_array_equal(lam[:-1], np.arange(row, row + ng * K).reshape(K, ng)[1:])
+        row += ng * K
+    blocks = nlp.layout.unpack(shifted["x"])
+    np.testing.assert_array_equal(blocks["q"][:-1], nlp.layout.unpack(x)["q"][1:])
+
+
+@pytest.mark.solve
+def test_a_re_plan_from_the_plans_own_state_is_the_plan(plan, models):
+    """Started on the plan at period k with its velocity, the clocked re-plan over the remainder
+    finds the plan's own remainder again (Bellman): start velocity, goal node and clock are right."""
+    replanner = mpc.Replanner(plan, models["pinocchio"])
+    k = 8
+    aim = replanner.targets(k)
+    assert aim["goal_node"] == plan.q.shape[0] - 1 - k
+    start = np.clip(plan.q[k], replanner.lower, replanner.upper)  # Ipopt's bound relaxation: 1e-8
+    again = replanner.problem.solve(start=start, start_velocity=plan.v[k], goal_node=aim["goal_node"],
+                                    clock=(k / replanner.N, 1.0), initial_guess=mpc._along(plan, k, replanner.N),
+                                    pseudo_static=False, fidelity=False)
+    assert again.success, again.summary()
+    np.testing.assert_allclose(again.q[:aim["goal_node"] + 1], plan.q[k:], atol=1e-5)
+    np.testing.assert_allclose(again.q[aim["goal_node"]:], np.broadcast_to(plan.q[-1], again.q[aim["goal_node"]:].shape),
+                               atol=1e-9)  # held at the goal after it
+
+
+@pytest.mark.solve
+def test_the_closed_loop_tracks_the_plan_and_recovers_from_a_small_push(plan, models, tmp_path):
+    model = models["pinocchio"]
+    calm = mpc.closed_loop(plan, model, horizon=10, settle=0.5)
+    closed, open_loop = calm["closed_loop"], calm["open_loop"]
+    assert closed.success, mpc.summary(closed)
+    assert _deviation(plan, closed) < np.radians(3.0)  # tracks the plan throughout
+    assert np.abs(closed.q[-1] - plan.q[-1]).max() < GOAL_TOL
+    # the same torques without feedback leave the plan and break the foot constraint
+    assert not open_loop.success and open_loop.validation["simulation"]["failure"] is not None
+    periods = closed.validation["mpc"]["periods"]
+    assert len(periods) == 30 and all(p["success"] and p["solve_time"] > 0 for p in periods)
+
+    push = Push("trunk", (-60.0, 0.0), 0.3, 0.1)
+    pushed = mpc.closed_loop(plan, model, push=push, horizon=10, settle=0.5, open_loop=False)["closed_loop"]
+    assert pushed.success, mpc.summary(pushed)  # every joint within 2 degrees of the goal, at rest
+    assert _deviation(plan, pushed) > _deviation(plan, closed) + np.radians(1.0)  # the push did move it
+    pushed.save(tmp_path / "closed_loop")
+    loaded = Result.load(tmp_path / "closed_loop")
+    assert loaded.success and loaded.validation["simulation"]["push"]["force"] == [-60.0, 0.0]
+    assert [p["solve_time"] for p in loaded.validation["mpc"]["periods"]] == \
+        [p["solve_time"] for p in pushed.validation["mpc"]["periods"]]
+
+
+@pytest.mark.solve
+def test_bad_horizons_are_named(plan, models):
+    with pytest.raises(ValueError, match="horizon must be 1 ... 20 intervals"):
+        mpc.Replanner(plan, models["pinocchio"], horizon=21)
+
+
+@pytest.mark.parametrize("push, message", [
+    ("trunk,-80,0,2.5", "--push must be LINK,FX,FY,T0,DT"),
+    ("head,-80,0,2.5,0.2", "unknown link 'head'"),
+    ("trunk,-80,0,2.5,-0.2", "push duration must be positive"),
+    ("trunk,-80,zero,2.5,0.2", "--push FY must be a number"),
+])
+def test_the_cli_names_a_bad_push_before_any_work(push, message, tmp_path, capsys):
+    assert main(["mpc", "supine_to_standing", "--push", push, "--out", str(tmp_path / "out")]) == BAD_INPUT
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing was written

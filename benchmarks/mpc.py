@@ -5,7 +5,10 @@ re-planned every period by :func:`ocp.mpc.closed_loop` for each horizon, and pri
 (BENCHMARKS.md, section "mpc") the p50, p95 and largest re-plan wall time, the iterations, and
 how each run ended, with the open loop's end.
 
-    python benchmarks/mpc.py [--N 200] [--horizons 40,full] [--push trunk,-80,0,2.5,0.2]
+    python benchmarks/mpc.py [--N 200] [--horizons 40,full] [--modes ipopt,rti] [--push trunk,-80,0,2.5,0.2]
+
+Modes: ``ipopt`` re-solves fully every period; ``rti`` takes one SQP step per period (its
+first period is an Ipopt solve, not counted in its times; the QP's own share is reported).
 """
 
 from __future__ import annotations
@@ -33,10 +36,15 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--N", type=int, default=200)
     parser.add_argument("--horizons", default="40,full", help="comma-separated intervals, or full (the remainder)")
+    parser.add_argument("--modes", default="ipopt,rti", help="comma-separated: ipopt, rti")
     parser.add_argument("--push", default="trunk,-80,0,2.5,0.2")
     args = parser.parse_args()
     push = parse_push(args.push)
     horizons = [None if h == "full" else int(h) for h in args.horizons.split(",")]
+    modes = args.modes.split(",")
+    for mode in modes:
+        if mode not in mpc.MODES:
+            parser.error(f"--modes: unknown mode {mode!r} (one of {', '.join(mpc.MODES)})")
 
     model = robot.humanoid("pinocchio")
     plan = Problem(humanoid_task("supine_to_standing").with_options(N=args.N), model=model).solve(fidelity=False)
@@ -45,32 +53,37 @@ def main() -> int:
         return 1
     load = os.getloadavg()[0]
     rows, opened = [], None
-    for horizon in horizons:
-        t0 = time.perf_counter()
-        runs = mpc.closed_loop(plan, model, push=push, horizon=horizon, open_loop=opened is None,
-                               log=lambda line: print(line, flush=True) if not line.startswith("period") or
-                               line.split()[1].endswith("0") else None)
-        opened = opened or runs.get("open_loop")
-        closed = runs["closed_loop"]
-        m = closed.validation["mpc"]
-        its = [p["iterations"] for p in m["periods"]]
-        rows.append((horizon, closed, m, its, time.perf_counter() - t0))
+    for mode in modes:
+        for horizon in horizons:
+            t0 = time.perf_counter()
+            runs = mpc.closed_loop(plan, model, push=push, horizon=horizon, open_loop=opened is None, mode=mode,
+                                   log=lambda line: print(line, flush=True) if not line.startswith("period") or
+                                   line.split()[1].endswith("0") else None)
+            opened = opened or runs.get("open_loop")
+            closed = runs["closed_loop"]
+            m = closed.validation["mpc"]
+            timed = [p for p in m["periods"] if mode == "ipopt" or p["solver"] == "rti"]
+            its = [p["iterations"] for p in timed] or [0]
+            rows.append((mode, horizon, closed, m, its, timed, time.perf_counter() - t0))
     lines = [
         "## Closed loop: re-plan times",
         "",
         f"`python benchmarks/mpc.py --N {args.N} --horizons {args.horizons} --push {args.push}` on {date.today()}; "
         f"{machine()}; load average {load:.1f} when it started (the machine is shared: times are wall times).",
         f"supine → standing planned at N = {args.N} (a re-plan every {1000 * plan.t[-1] / args.N:.0f} ms), pushed "
-        f"{push.describe()}, simulated for T + 1 s; every period one Ipopt re-solve warm-started from the shifted "
-        "previous solution (primal and dual).",
+        f"{push.describe()}, simulated for T + 1 s. ipopt: every period one Ipopt re-solve warm-started from the "
+        f"shifted previous solution (primal and dual). rti: every period one SQP step from it (exact Hessian, one "
+        f"{mpc.QPSOL} QP; its first period's Ipopt solve is not counted); \"QP\" is the QP solver's share.",
         "",
-        "| horizon | p50 (ms) | p95 (ms) | max (ms) | iterations p50 / max | re-plans | end of the run |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| mode | horizon | p50 (ms) | p95 (ms) | max (ms) | QP p50 (ms) | iterations p50 / max | re-plans | end of the run |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for horizon, closed, m, its, _ in rows:
+    for mode, horizon, closed, m, its, timed, _ in rows:
         label = "the remainder (N intervals)" if horizon is None else f"{horizon} intervals ({horizon * plan.t[-1] / args.N:g} s)"
-        lines.append(f"| {label} | {1000 * m['p50']:.0f} | {1000 * m['p95']:.0f} | {1000 * m['max']:.0f} | "
-                     f"{int(np.median(its))} / {max(its)} | {len(its)} | {mpc.summary(closed).split(';')[0]} |")
+        qp = [p["qp_time"] for p in timed if "qp_time" in p]
+        lines.append(f"| {mode} | {label} | {1000 * m['p50']:.1f} | {1000 * m['p95']:.1f} | {1000 * m['max']:.1f} | "
+                     f"{f'{1000 * np.median(qp):.1f}' if qp else '-'} | {int(np.median(its))} / {max(its)} | "
+                     f"{len(m['periods'])} | {mpc.summary(closed).split(';')[0]} |")
     sim = opened.validation["simulation"]
     fail = sim["failure"]
     lines += ["", "The open loop (the plan's torques replayed under the same push): "
@@ -79,7 +92,7 @@ def main() -> int:
     text = "\n".join(lines)
     print(text)
     write_section("mpc", text)
-    return 0 if all(r[1].success for r in rows) else 1
+    return 0 if all(r[2].success for r in rows) else 1
 
 
 if __name__ == "__main__":

@@ -26,9 +26,9 @@ sys.path.insert(0, os.path.dirname(__file__))
 from sections import machine, write_section  # noqa: E402
 
 
-def row(label, result, seconds) -> str:
+def row(label, result, seconds, variables) -> str:
     f = result.validation["fidelity"]
-    return (f"| {result.task} | {label} | {result.definition.N} | {result.iterations} | {seconds:.2f} | "
+    return (f"| {result.task} | {label} | {result.definition.N} | {variables} | {result.iterations} | {seconds:.2f} | "
             f"{sum(result.costs.values()):.1f} | {1000 * f['max_angle_error']:.2f} | {1000 * f['p90_angle_error']:.2f} | "
             f"{result.success} |")
 
@@ -38,7 +38,9 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--N", type=int, default=100)
     parser.add_argument("--tol", type=float, default=1e-3)
-    parser.add_argument("--schemes", nargs="*", default=list(TRANSCRIPTIONS), choices=list(TRANSCRIPTIONS))
+    parser.add_argument("--schemes", nargs="*", default=[s for s in TRANSCRIPTIONS if s != "multiple_shooting"],
+                        choices=list(TRANSCRIPTIONS),
+                        help="multiple shooting takes minutes per solve: benchmarks/shooting.py measures it")
     args = parser.parse_args()
     model = robot.humanoid("pinocchio")
     tasks = {name: humanoid_task(name).with_options(N=args.N) for name in TASK_NAMES}
@@ -50,7 +52,7 @@ def main() -> int:
             for _ in range(args.repeats):
                 result = problem.solve()
                 times.append(result.solve_time)
-            lines.append(row(scheme, result, statistics.median(times)))
+            lines.append(row(scheme, result, statistics.median(times), problem.layout().n_variables))
             print(lines[-1], flush=True)
         problem = Problem(tasks[name], model=model)
         t0 = time.perf_counter()
@@ -58,7 +60,7 @@ def main() -> int:
         wall = time.perf_counter() - t0
         rounds = refined.validation["refinement"]["rounds"]
         lines.append(row(f"midpoint refined to {1000 * args.tol:g} mrad ({len(rounds) - 1} rounds, {wall:.1f} s "
-                         "in all)", refined, refined.solve_time))
+                         "in all)", refined, refined.solve_time, Problem(refined.definition, model=model).layout().n_variables))
         print(lines[-1], flush=True)
     text = "\n".join([
         "## Schemes and fidelity: do the plans follow the dynamics?",
@@ -68,10 +70,12 @@ def main() -> int:
         f"{machine()}.",
         "Pinocchio backend, PS+D, augmented contacts, minimal. Error: each interval re-integrated from its start "
         "state with its torque, the same model and contact law, by CVODES (rtol 1e-8); the largest joint-angle gap "
-        "at the interval's end. Time: Ipopt, median of the repeats (refined: the last round's solve).",
+        "at the interval's end. Time: Ipopt, median of the repeats (refined: the last round's solve). Multiple "
+        "shooting with ERK4 at N = 100: the section below (`benchmarks/shooting.py`).",
         "",
-        "| task | scheme | intervals | iterations | time (s) | cost | max error (mrad) | p90 error (mrad) | success |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| task | scheme | intervals | variables | iterations | time (s) | cost | max error (mrad) | p90 error (mrad) "
+        "| success |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         *lines,
     ])
     print(text)

@@ -13,13 +13,18 @@ For each task (Pinocchio backend, PS+D, augmented, minimal, N = 100):
 
 Writes its section of BENCHMARKS.md.
 
-    python benchmarks/shooting.py [--repeats 3] [--ms-repeats 1] [--N 100] [--tol 1e-3] [--tasks ...]
+    python benchmarks/shooting.py [--repeats 3] [--ms-repeats 1] [--N 100] [--tol 1e-3] [--tasks ...] [--merge]
+
+A shooting solve takes from minutes to an hour here: ``--merge`` keeps the rows of the tasks not
+run this time from the section already in BENCHMARKS.md, so that tasks can be run one by one
+(or side by side, one per core).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import statistics
 import sys
 import time
@@ -34,7 +39,7 @@ from ocp.humanoid import TASK_NAMES, humanoid_task
 from ocp.problem import Problem
 
 sys.path.insert(0, os.path.dirname(__file__))
-from sections import machine, write_section  # noqa: E402
+from sections import BENCHMARKS, machine, write_section  # noqa: E402
 
 #: The explicit RK4's stability interval on the negative real axis: h |lambda| < 2.785.
 RK4_REAL_LIMIT = 2.785
@@ -69,6 +74,7 @@ def main() -> int:
     parser.add_argument("--N", type=int, default=100)
     parser.add_argument("--tol", type=float, default=1e-3)
     parser.add_argument("--tasks", nargs="*", default=list(TASK_NAMES), choices=list(TASK_NAMES))
+    parser.add_argument("--merge", action="store_true", help="keep the section's rows of the other tasks")
     args = parser.parse_args()
     model = robot.humanoid("pinocchio")
     lines = []
@@ -107,11 +113,30 @@ def main() -> int:
             f"{sum(reference.costs.values()):.0f} | {ms.success} | {t_ms / t_mid:.0f}x / {t_ms / t_refined:.0f}x |")
         print(lines[-1], flush=True)
         print(f"  multiple shooting: {ms.summary()}; build {statistics.median(builds):.1f} s", flush=True)
+        write(args, lines)  # after each task: a solve takes up to an hour
+    return 0
+
+
+def kept_rows(tasks) -> list[str]:
+    """The rows of the shooting section in BENCHMARKS.md of the tasks not in ``tasks``."""
+    text = BENCHMARKS.read_text() if BENCHMARKS.exists() else ""
+    match = re.search(r"<!-- section shooting -->(.*?)<!-- end shooting -->", text, re.S)
+    rows = [line for line in (match.group(1).splitlines() if match else []) if line.startswith("| ")]
+    return [line for line in rows if line.split("|")[1].strip() in TASK_NAMES and line.split("|")[1].strip()
+            not in tasks]
+
+
+def write(args, lines: list[str]) -> None:
+    """The section with this run's rows (and the kept ones with --merge), in the tasks' order."""
+    rows = lines + (kept_rows(args.tasks) if args.merge else [])
+    rows.sort(key=lambda line: TASK_NAMES.index(line.split("|")[1].strip()))
+    tasks = " ".join(args.tasks)
+    command = (f"`python benchmarks/shooting.py --repeats {args.repeats} --ms-repeats {args.ms_repeats} --N {args.N} "
+               f"--tol {args.tol:g} --tasks {tasks}{' --merge' if args.merge else ''}`")
     text = "\n".join([
         "## The thesis's claim: collocation five times faster than multiple shooting",
         "",
-        f"`python benchmarks/shooting.py --repeats {args.repeats} --ms-repeats {args.ms_repeats} --N {args.N} "
-        f"--tol {args.tol:g} --tasks {' '.join(args.tasks)}` on {date.today()}; {machine()}.",
+        f"Rows from {command} (with --merge: one such run per task, the last) on {date.today()}; {machine()}.",
         "Pinocchio backend, PS+D, augmented contacts, minimal, N = 100 (the multiple shooting's pseudo-static "
         "phase is the midpoint rule's). |lambda|: the largest eigenvalue modulus of d(v, a)/d(q, v) with the "
         "contact law's forces along the midpoint solution; the explicit RK4 is stable for steps under "
@@ -124,11 +149,10 @@ def main() -> int:
         "midpoint refined (intervals / time / error) | sub-steps | multiple shooting ERK4 | ms per iteration | "
         "cost (shooting vs midpoint) | shooting converged | slower by |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-        *lines,
+        *rows,
     ])
     print(text)
     write_section("shooting", text)
-    return 0
 
 
 if __name__ == "__main__":

@@ -226,6 +226,10 @@ def _mpc(args: argparse.Namespace) -> int:
         raise ValueError(f"--horizon {args.horizon} is longer than the task's {task.N} intervals")
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise ValueError(f"--settle must be a non-negative number of seconds, got {args.settle}")
+    import casadi
+
+    if args.mode == "rti" and not casadi.has_conic(args.qpsol):
+        raise ValueError(f"--qpsol {args.qpsol!r} is not a QP solver of this casadi")
     if push is not None and push.start >= task.T + args.settle:
         raise ValueError(f"--push starts at {push.start:g} s, after the run ends ({task.T + args.settle:g} s)")
     out = args.out
@@ -241,8 +245,8 @@ def _mpc(args: argparse.Namespace) -> int:
                 plan.save(stage / "plan")
             print(f"getup mpc: the plan of {args.task} did not converge: {plan.failure}", file=sys.stderr)
             return DID_NOT_CONVERGE
-        runs = mpc.closed_loop(plan, model, push=push, horizon=args.horizon, settle=args.settle,
-                               log=lambda line: print(line, flush=True))
+        runs = mpc.closed_loop(plan, model, push=push, horizon=args.horizon, settle=args.settle, mode=args.mode,
+                               qpsol=args.qpsol, log=lambda line: print(line, flush=True))
         with _named_as(stage, out):
             plan.save(stage / "plan")
             for name, result in runs.items():
@@ -357,6 +361,9 @@ def main(argv: list[str] | None = None) -> int:
     mpc.add_argument("--horizon", type=_positive_int, default=None,
                      help="intervals of each re-plan (default: the task's remaining ones)")
     mpc.add_argument("--settle", type=float, default=1.0, help="s to go on after the task's end (default 1)")
+    mpc.add_argument("--mode", choices=("ipopt", "rti"), default="ipopt",
+                     help="ipopt: a full re-solve every period; rti: one SQP step per period (default ipopt)")
+    mpc.add_argument("--qpsol", default="proxqp", help="the rti mode's QP solver, a casadi conic (default proxqp)")
     mpc.add_argument("--no-figures", dest="figures", action="store_false", help="write only the Results")
     mpc.set_defaults(run=_mpc)
 

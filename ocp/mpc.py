@@ -17,6 +17,17 @@ Horizons (``horizon``, intervals):
 - H < N: a shorter NLP of H intervals. While the task's end is beyond the horizon, the re-plan
   ends on the plan's state at t + H dt (``goal`` and ``goal_velocity``); then as above.
 
+Modes (``mode``):
+
+- "ipopt" (default): every period a full Ipopt re-solve, warm-started primal and dual.
+- "rti": the real-time iteration. The first period is a full Ipopt solve (the RTI needs a
+  converged primal-dual point to start from); every later period takes exactly one SQP step
+  from the shifted previous point: the NLP's own compiled gradient, constraint Jacobian and
+  exact Lagrangian Hessian (``BlockNLP``'s Functions, the ones Ipopt gets) at that point, one QP
+  in the step solved by ``ca.conic`` (``qpsol``, ProxQP by default: see :class:`RealTimeIteration`),
+  the full step taken and the QP's multipliers kept as the next point's. A QP that fails is
+  recorded with its status and ends the run (its torques are never applied).
+
 The simulator pauses while a re-plan runs (its torques act from the period's start: the
 computation delay is not modelled); each re-plan's wall time is recorded.
 """
@@ -28,8 +39,11 @@ import time
 
 import numpy as np
 
+import casadi as ca
+
+from ocp import budget as budgeting
 from ocp import simulate
-from ocp.formulation import joint_bounds
+from ocp.formulation import joint_bounds, limit_bounds
 from ocp.problem import Problem
 from ocp.result import Result
 from ocp.transcriptions import Midpoint
@@ -37,6 +51,14 @@ from ocp.transcriptions import Midpoint
 MIN_INTERVALS = 10  # the goal is never asked for sooner than this many intervals ahead
 SETTLE = 1.0  # s the runs go on after the task's end, holding the goal
 BOUND_SLACK = math.radians(2.0)  # rad: how far past a joint limit a measured angle may be
+MODES = ("ipopt", "rti")
+#: The RTI's QP solver and its settings. Measured on one re-plan's QP (N = 200, horizon 40: 770
+#: variables, 760 rows): ProxQP on the exact Hessian is the only one of the wheel's solvers that
+#: both converges and lands near Ipopt's re-solve; OSQP is inexact, qrqp cycles, HiGHS and OSQP
+#: need a convex Hessian (ours is indefinite, only its reduced Hessian is positive), and HPIPM's
+#: structure detection rejects the block layout (BENCHMARKS.md, "Closed loop").
+QPSOL = "proxqp"
+QPSOL_OPTIONS = {"proxqp": {"proxqp": {"eps_abs": 1e-6, "max_iter": 10000}}}  # by solver
 
 
 def shift(nlp, iterate: dict) -> dict:
@@ -87,10 +109,20 @@ class Replanner:
         The plan's contact formulation and policy.
     log
         Called with one line per period (None: quiet).
+    mode
+        "ipopt" (a full re-solve every period) or "rti" (one SQP step; see the module).
+    qpsol, qpsol_options
+        The RTI's QP solver (a ``ca.conic`` plugin) and its options.
     """
 
     def __init__(self, plan: Result, model, horizon: int | None = None, min_intervals: int = MIN_INTERVALS,
-                 contacts: str | None = None, inactive: str | None = None, log=None):
+                 contacts: str | None = None, inactive: str | None = None, log=None, mode: str = "ipopt",
+                 qpsol: str = QPSOL, qpsol_options: dict | None = None):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        if mode == "rti" and not ca.has_conic(qpsol):
+            raise ValueError(f"qpsol {qpsol!r} is not a QP solver of this casadi")
+        self.mode = mode
         task = plan.definition
         if task is None or task.grid is not None:
             raise ValueError("re-planning needs a Result with its task, on a uniform grid")
@@ -109,6 +141,8 @@ class Replanner:
         self.log = log
         self.previous: dict | None = None  # the last re-plan's iterate
         self.records: list[dict] = []
+        self.rti = (RealTimeIteration(self.problem.nlp(False), qpsol, QPSOL_OPTIONS.get(qpsol, {}) if qpsol_options is None
+                                      else qpsol_options) if mode == "rti" else None)
 
     def targets(self, k: int) -> dict:
         """The re-plan's goal at period k: the plan's state at the horizon's end, or the task's
@@ -137,16 +171,53 @@ class Replanner:
         aim["clock"] = (k / self.N, self.horizon / self.N)
         aim["q_lower"], aim["q_upper"] = np.minimum(self.lower, q), np.maximum(self.upper, q)
         t0 = time.perf_counter()
-        result = self._solve(q, v, aim, k)
-        u, status, iterations, success = result.u[0], result.status, result.iterations, result.success
+        if self.rti is not None and self.previous is not None:
+            solver = "rti"
+            u, status, iterations, success, failure = self._step(q, v, aim, k)
+        else:  # Ipopt, or the RTI's first period: a converged point to iterate from
+            solver = "ipopt"
+            result = self._solve(q, v, aim, k)
+            u, status, iterations, success, failure = (result.u[0], result.status, result.iterations,
+                                                       result.success, result.failure)
         elapsed = time.perf_counter() - t0
         self.records.append({"time": t, "solve_time": elapsed, "iterations": iterations, "status": status,
-                             "success": bool(success), "bound_excess": float(max(excess.max(), 0.0))})
+                             "success": bool(success), "solver": solver,
+                             "bound_excess": float(max(excess.max(), 0.0))})
+        if solver == "rti":
+            self.records[-1]["qp_time"] = self.qp_time
         if self.log:
-            self.log(f"period {k:3d}  t = {t:5.2f} s  {iterations:3d} it  {1000 * elapsed:6.1f} ms  {status}")
+            self.log(f"period {k:3d}  t = {t:5.2f} s  {solver:5s} {iterations:3d} it  {1000 * elapsed:6.1f} ms  "
+                     f"{status}")
         if not success:  # never apply the torques of a failed re-plan
-            raise simulate.Violation(t, f"the re-plan failed: {result.failure}")
+            raise simulate.Violation(t, f"the re-plan failed: {failure}")
         return np.asarray(u, dtype=float)
+
+    def numbers(self, q, v, aim) -> dict:
+        """What :meth:`Problem.solve` hands Ipopt for this re-plan, without solving: p, lbx,
+        ubx, lbg and ubg of the dynamic NLP (the RTI's QP is built from them)."""
+        nlp = self.problem.nlp(False)
+        task = self.problem.with_values(start=q, goal=aim["goal"], q_lower=aim["q_lower"], q_upper=aim["q_upper"])
+        values = nlp.scheme.parameter_values(task)
+        values["clock"] = tuple(float(c) for c in aim["clock"])
+        p = nlp.form.spec.pack(nlp.form.parameter_values(task, values))
+        _, lbg, ubg = budgeting.values(nlp.block, task, None)
+        moving = {name: value for name, value in (("start_velocity", v), ("goal_velocity", aim["goal_velocity"]),
+                                                  ("goal_node", aim["goal_node"])) if value is not None}
+        lower, upper = joint_bounds(self.model, task)
+        lbx, ubx = nlp.scheme.bounds(nlp.layout, lower, upper, task.start, task.goal, **moving)
+        lbx, ubx = limit_bounds(nlp.layout, lbx, ubx, self.model, task)
+        return {"p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+
+    def _step(self, q, v, aim, k):
+        """One RTI period: an SQP step from the shifted previous point; (u, status, 1, success, failure)."""
+        nlp = self.problem.nlp(False)
+        point = shift(nlp, self.previous)
+        step = self.rti.step(point, **self.numbers(q, v, aim))
+        self.qp_time = step["qp_time"]
+        if not step["success"]:
+            return None, step["status"], 1, False, f"the RTI's QP failed ({self.rti.qpsol}: {step['status']})"
+        self.previous = step["iterate"]
+        return nlp.layout.unpack(step["iterate"]["x"])["u"][0], step["status"], 1, True, None
 
     def _solve(self, q, v, aim, k) -> Result:
         if self.previous is None:
@@ -165,11 +236,78 @@ class Replanner:
     def report(self) -> dict:
         """The re-plans for a Result's validation: settings, and per period its time (s), wall
         time (s), iterations, status; p50, p95 and max wall times (s)."""
-        times = np.array([r["solve_time"] for r in self.records])
+        # RTI: the statistics are of the SQP steps; the first period's Ipopt solve is apart.
+        timed = [r for r in self.records if self.mode == "ipopt" or r["solver"] == "rti"]
+        times = np.array([r["solve_time"] for r in timed])
         stats = {f"p{p}": float(np.percentile(times, p)) for p in (50, 95)} if times.size else {}
-        return {"mode": "ipopt", "horizon": self.horizon, "min_intervals": self.min_intervals, "period": self.dt,
+        if self.mode == "rti":
+            stats["qpsol"] = self.rti.qpsol
+            stats["initial_solve_time"] = next((r["solve_time"] for r in self.records if r["solver"] == "ipopt"),
+                                               math.nan)
+        return {"mode": self.mode, "horizon": self.horizon, "min_intervals": self.min_intervals, "period": self.dt,
                 "periods": self.records, **stats, "max": float(times.max()) if times.size else math.nan,
                 "failed": sum(not r["success"] for r in self.records)}
+
+
+class RealTimeIteration:
+    """One SQP step of a built NLP per call: the real-time iteration's work of a period.
+
+    At the point (x, lam_x, lam_g) it evaluates the NLP's compiled gradient, constraint Jacobian
+    and exact Lagrangian Hessian (the Functions Ipopt gets, ``BlockNLP.options``) in one call,
+    solves the QP in the step d
+
+        min 1/2 d' H d + grad' d   s.t.   lbg - g <= J d <= ubg - g,   lbx - x <= d <= ubx - x
+
+    with ``ca.conic(qpsol)``, and returns x + d with the QP's multipliers as the new ones (no
+    line search: the real-time iteration takes the full step).
+
+    Why built here rather than with ``sqpmethod``: sqpmethod would re-evaluate these same
+    Functions (through its ``cache``) and add its own bookkeeping, and its QP is the same; built
+    here, the period's work is one Function call and one QP, and a failed QP is reported as it
+    is. The exact Hessian is indefinite (the stiff contact law; its reduced Hessian on the
+    constraints' null space is positive at the re-plans measured), so it is given as it is to a
+    QP solver that tolerates that (ProxQP) rather than convexified by hand.
+
+    Parameters
+    ----------
+    nlp
+        A built :class:`ocp.problem.NLP` (its ``block`` holds the Functions).
+    qpsol, options
+        The ``ca.conic`` plugin and its options.
+    """
+
+    def __init__(self, nlp, qpsol: str = QPSOL, options: dict | None = None):
+        block = nlp.block
+        fns = block.options
+        x, p, lam_g = ca.MX.sym("x", block.nx), ca.MX.sym("p", block.n_parameters), ca.MX.sym("lam_g", block.ng)
+        f, grad = fns["grad_f"](x, p)
+        g, jac = fns["jac_g"](x, p)
+        hess = fns["hess_lag"](x, p, 1.0, lam_g)
+        hess = hess + ca.triu(hess, False).T  # the full symmetric Hessian of the upper triangle
+        self.qp_data = ca.Function("rti_qp_data", [x, p, lam_g], [hess, grad, g, jac], ["x", "p", "lam_g"],
+                                   ["H", "grad", "g", "J"])
+        self.qpsol, self.nx, self.ng = qpsol, block.nx, block.ng
+        self.solver = ca.conic("rti_qp", qpsol, {"h": hess.sparsity(), "a": jac.sparsity()},
+                               {"error_on_fail": False, **(options or {})})
+
+    def step(self, point: dict, p, lbx, ubx, lbg, ubg) -> dict:
+        """The SQP step from ``point`` ({"x", "lam_x", "lam_g"}) with the NLP's numbers.
+
+        Returns {"success", "status", "iterate" (the new point), "step" (d), "qp_time" (s, the QP alone)}.
+        """
+        x = np.asarray(point["x"], dtype=float)
+        H, grad, g, J = self.qp_data(x, p, point["lam_g"])
+        g = np.array(g).ravel()
+        t0 = time.perf_counter()
+        sol = self.solver(h=H, g=grad, a=J, lba=lbg - g, uba=ubg - g, lbx=lbx - x, ubx=ubx - x,
+                          x0=np.zeros(self.nx), lam_x0=point["lam_x"], lam_a0=point["lam_g"])
+        qp_time = time.perf_counter() - t0
+        stats = self.solver.stats()
+        d = np.array(sol["x"]).ravel()
+        success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(d)))
+        return {"success": success, "status": str(stats.get("return_status", "unknown")), "step": d, "qp_time": qp_time,
+                "iterate": {"x": x + d, "lam_x": np.array(sol["lam_x"]).ravel(),
+                            "lam_g": np.array(sol["lam_a"]).ravel()}}
 
 
 class OpenLoop:
@@ -184,8 +322,11 @@ class OpenLoop:
 
 def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon: int | None = None,
                 settle: float = SETTLE, sample: float = simulate.SAMPLE,
-                tol: float = simulate.TOL, open_loop: bool = True, log=None) -> dict[str, Result]:
+                tol: float = simulate.TOL, open_loop: bool = True, log=None, mode: str = "ipopt",
+                qpsol: str = QPSOL) -> dict[str, Result]:
     """Simulate ``plan`` under ``push`` re-planned every period, and (``open_loop``) replayed.
+
+    ``mode`` is "ipopt" (a full re-solve every period) or "rti" (one SQP step with ``qpsol``).
 
     Returns {"closed_loop": Result, "open_loop": Result} of the simulated motions, each over
     the plan's T plus ``settle`` s (or until it failed); the closed loop's validation has the
@@ -202,10 +343,11 @@ def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon:
     period = task.T / task.N
     duration = task.T + settle
     out = {}
-    controller = Replanner(plan, model, horizon=horizon, log=log)
+    controller = Replanner(plan, model, horizon=horizon, log=log, mode=mode, qpsol=qpsol)
     if log:
+        how = "Ipopt" if mode == "ipopt" else f"one SQP step with {qpsol}"
         log(f"closed loop: {task.name}, {'no push' if push is None else push.describe()}, re-planning every "
-            f"{1000 * period:.0f} ms (Ipopt, horizon {controller.horizon} intervals)")
+            f"{1000 * period:.0f} ms ({how}, horizon {controller.horizon} intervals)")
     trace = simulate.run(sim, x0, controller, period, duration, log=log)
     out["closed_loop"] = simulate.to_result(sim, trace, extra={"mpc": controller.report()})
     if open_loop:
@@ -230,9 +372,9 @@ def summary(result: Result) -> str:
                 f"{sim['duration']:.2f} s")
     mpc = result.validation.get("mpc")
     if mpc and mpc["periods"]:
-        text += (f"; {len(mpc['periods'])} re-plans: p50 {1000 * mpc['p50']:.0f} ms, p95 {1000 * mpc['p95']:.0f} ms, "
+        text += (f"; {len(mpc['periods'])} re-plans ({mpc.get('mode', 'ipopt')}): p50 {1000 * mpc['p50']:.0f} ms, p95 {1000 * mpc['p95']:.0f} ms, "
                  f"max {1000 * mpc['max']:.0f} ms")
     return text
 
 
-__all__ = ["OpenLoop", "Replanner", "closed_loop", "shift", "summary"]
+__all__ = ["MODES", "OpenLoop", "RealTimeIteration", "Replanner", "closed_loop", "shift", "summary"]

@@ -29,3 +29,16 @@ def model(request, models) -> robot.Model:
 @pytest.fixture(scope="session")
 def double_pendulum_urdf():
     return example_robot_urdf("double_pendulum_description", "double_pendulum_simple.urdf")
+
+
+@pytest.fixture(scope="session")
+def pendulum(double_pendulum_urdf):
+    """example-robot-data's double pendulum and its swing-up from hanging to upright (2 s)."""
+    from ocp.humanoid import Weights
+    from ocp.tasks import Task
+
+    model = robot.load_urdf(double_pendulum_urdf, points=["joint1", "link3"])
+    task = Task(name="swing_up", start=(np.pi, 0.0), goal=(0.0, 0.0), contacts=(),
+                costs=Weights(u=(1.0, 1.0), qd=0.01, qdd=0.01).terms(), N=30, T=2.0, ground=False,
+                q_lower=(-2 * np.pi, -2 * np.pi), q_upper=(2 * np.pi, 2 * np.pi))
+    return model, task

@@ -11,15 +11,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-import robot
 from ocp.contacts import FORMULATIONS
-from ocp.humanoid import Weights, humanoid_task
+from ocp.humanoid import humanoid_task
 from ocp.problem import Problem
 from ocp.result import Result
-from ocp.tasks import Task
 from ocp.transcriptions import TRANSCRIPTIONS, MultipleShooting
 from robot.contact import ContactModel
-from robot.urdf import example_robot_urdf
 
 PAIRS = [(t, c) for t in TRANSCRIPTIONS for c in FORMULATIONS]
 
@@ -30,16 +27,6 @@ PAIRS = [(t, c) for t in TRANSCRIPTIONS for c in FORMULATIONS]
 # (over 20 its 250 ms intervals took 1161 iterations, over 40 under 200).
 DERIVATIVE_SCHEMES = {"multiple_shooting": MultipleShooting(substeps=2)}
 HUMANOID_SCHEMES = {"multiple_shooting": (MultipleShooting(max_step=8e-3), ContactModel(xdot_ref=0.5), 40)}
-
-
-@pytest.fixture(scope="module")
-def pendulum():
-    model = robot.load_urdf(example_robot_urdf("double_pendulum_description", "double_pendulum_simple.urdf"),
-                            points=["joint1", "link3"])
-    task = Task(name="swing_up", start=(np.pi, 0.0), goal=(0.0, 0.0), contacts=(),
-                costs=Weights(u=(1.0, 1.0), qd=0.01, qdd=0.01).terms(), N=30, T=2.0, ground=False,
-                q_lower=(-2 * np.pi, -2 * np.pi), q_upper=(2 * np.pi, 2 * np.pi))
-    return model, task
 
 
 @pytest.fixture(scope="module")

@@ -119,3 +119,62 @@ def test_the_cli_names_a_bad_push_before_any_work(push, message, tmp_path, capsy
     assert main(["mpc", "supine_to_standing", "--push", push, "--out", str(tmp_path / "out")]) == BAD_INPUT
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()  # nothing was written
+
+
+@pytest.mark.solve
+def test_an_rti_step_from_a_converged_re_plan_does_not_move(plan, models):
+    """The RTI's QP at an Ipopt re-plan's own primal-dual solution, with the numbers the RTI
+    computes for that re-plan, has a zero step: its p, bounds, Jacobian and Hessian are the
+    ones Ipopt solved (a wrong bound, clock or multiplier sign would move it)."""
+    replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti")
+    k = 5
+    q, v = np.clip(plan.q[k], replanner.lower, replanner.upper), plan.v[k]
+    aim = replanner.targets(k)
+    aim["clock"] = (k / replanner.N, replanner.horizon / replanner.N)
+    aim["q_lower"], aim["q_upper"] = replanner.lower, replanner.upper
+    solved = replanner.problem.solve(start=q, start_velocity=v, goal=aim["goal"], goal_velocity=aim["goal_velocity"],
+                                     goal_node=aim["goal_node"], clock=aim["clock"],
+                                     initial_guess=mpc._along(plan, k, replanner.horizon), pseudo_static=False,
+                                     fidelity=False)
+    assert solved.success, solved.summary()
+    step = replanner.rti.step(solved.iterate, **replanner.numbers(q, v, aim))
+    assert step["success"], step["status"]
+    u = replanner.problem.nlp(False).layout.unpack(step["step"])["u"]
+    assert np.abs(u).max() < 5e-3  # N m (ProxQP's and Ipopt's tolerances), against torques of tens of N m
+    # the same point with another clock (the hand-height term's time) is not a solution: 0.07 N m
+    wrong = replanner.rti.step(solved.iterate, **replanner.numbers(q, v, {**aim, "clock": (0.0, 0.5)}))
+    assert wrong["success"] and np.abs(replanner.problem.nlp(False).layout.unpack(wrong["step"])["u"]).max() > 0.03
+
+
+@pytest.mark.solve
+def test_the_rti_closed_loop_tracks_the_plan_and_recovers_from_a_small_push(plan, models):
+    model = models["pinocchio"]
+    calm = mpc.closed_loop(plan, model, horizon=10, settle=0.5, open_loop=False, mode="rti")["closed_loop"]
+    assert calm.success, mpc.summary(calm)
+    assert _deviation(plan, calm) < np.radians(3.0)
+    report = calm.validation["mpc"]
+    periods = report["periods"]
+    assert report["mode"] == "rti" and report["qpsol"] == mpc.QPSOL and len(periods) == 30
+    # one Ipopt solve to start from, then one SQP step (one QP) per period
+    assert periods[0]["solver"] == "ipopt" and all(p["solver"] == "rti" and p["iterations"] == 1 for p in periods[1:])
+    assert all(p["success"] for p in periods)
+
+    push = Push("trunk", (-60.0, 0.0), 0.3, 0.1)
+    pushed = mpc.closed_loop(plan, model, push=push, horizon=10, settle=0.5, open_loop=False, mode="rti")["closed_loop"]
+    assert pushed.success, mpc.summary(pushed)  # within 2 degrees of the goal, at rest
+    assert _deviation(plan, pushed) > _deviation(plan, calm) + np.radians(1.0)
+
+
+@pytest.mark.solve
+def test_bad_modes_and_qp_solvers_are_named(plan, models):
+    with pytest.raises(ValueError, match="mode must be one of ipopt, rti, got 'sqp'"):
+        mpc.Replanner(plan, models["pinocchio"], mode="sqp")
+    with pytest.raises(ValueError, match="qpsol 'nope' is not a QP solver"):
+        mpc.Replanner(plan, models["pinocchio"], mode="rti", qpsol="nope")
+
+
+def test_the_cli_names_a_bad_qp_solver_before_any_work(tmp_path, capsys):
+    assert main(["mpc", "supine_to_standing", "--mode", "rti", "--qpsol", "nope", "--out", str(tmp_path / "o")]) \
+        == BAD_INPUT
+    assert "--qpsol 'nope' is not a QP solver" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -10,22 +10,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-import robot
-from ocp.humanoid import Weights, humanoid_task
+from ocp.humanoid import humanoid_task
 from ocp.problem import Problem
-from ocp.tasks import Task
 from ocp.transcriptions import MultipleShooting, transcription
-from robot.urdf import example_robot_urdf
-
-
-@pytest.fixture(scope="module")
-def pendulum():
-    model = robot.load_urdf(example_robot_urdf("double_pendulum_description", "double_pendulum_simple.urdf"),
-                            points=["joint1", "link3"])
-    task = Task(name="swing_up", start=(np.pi, 0.0), goal=(0.0, 0.0), contacts=(),
-                costs=Weights(u=(1.0, 1.0), qd=0.01, qdd=0.01).terms(), N=30, T=2.0, ground=False,
-                q_lower=(-2 * np.pi, -2 * np.pi), q_upper=(2 * np.pi, 2 * np.pi))
-    return model, task
 
 
 def test_substeps_settle_from_the_longest_interval():

@@ -93,3 +93,17 @@ def interpolate(array: np.ndarray, t_nodes: np.ndarray, t: np.ndarray) -> np.nda
     flat = array.reshape(array.shape[0], -1)
     cols = [np.interp(t, t_nodes, flat[:, j]) for j in range(flat.shape[1])]
     return np.stack(cols, axis=-1).reshape((t.size, *array.shape[1:]))
+
+
+def cubic_hermite(q: np.ndarray, v: np.ndarray, t_nodes: np.ndarray, t: np.ndarray,
+                  interval: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """q at times ``t`` by the cubic Hermite polynomial of (q_i, v_i, q_i+1, v_i+1) on each
+    one's ``interval`` i, and v as its derivative: both exact at the nodes. q, v (N + 1, nq)."""
+    q, v, i = np.asarray(q, dtype=float), np.asarray(v, dtype=float), interval
+    h = (t_nodes[i + 1] - t_nodes[i])[:, None]
+    x = np.clip((t - t_nodes[i])[:, None] / h, 0.0, 1.0)
+    x2, x3 = x * x, x * x * x
+    q0, q1, v0, v1 = q[i], q[i + 1], v[i], v[i + 1]
+    at = (2 * x3 - 3 * x2 + 1) * q0 + (x3 - 2 * x2 + x) * h * v0 + (3 * x2 - 2 * x3) * q1 + (x3 - x2) * h * v1
+    rate = (6 * x2 - 6 * x) * (q0 - q1) / h + (3 * x2 - 4 * x + 1) * v0 + (3 * x2 - 2 * x) * v1
+    return at, rate

@@ -73,7 +73,8 @@ import casadi as ca
 import numpy as np
 
 from ocp.assembly import Block, Layout, Stage
-from ocp.transcriptions.common import bounds, interpolate, linear_guess, node_bounds, sample_times, stack, steps
+from ocp.transcriptions.common import (bounds, cubic_hermite, interpolate, linear_guess, node_bounds, sample_times,
+                                       stack, steps)
 
 NODES, INTERVALS, STARTS = "nodes", "intervals", "interval_starts"
 
@@ -246,13 +247,7 @@ class HermiteSimpson:
         x = np.clip((t - t_nodes[i]) / h, 0.0, 1.0)
         out = {}
         if "q" in values and "v" in values and grids.get("q") == NODES and grids.get("v") == NODES:
-            q, v = np.asarray(values["q"], dtype=float), np.asarray(values["v"], dtype=float)
-            hc, xc = h[:, None], x[:, None]
-            x2, x3 = xc * xc, xc * xc * xc
-            q0, q1, v0, v1 = q[i], q[i + 1], v[i], v[i + 1]
-            out["q"] = (2 * x3 - 3 * x2 + 1) * q0 + (x3 - 2 * x2 + xc) * hc * v0 + (3 * x2 - 2 * x3) * q1 \
-                + (x3 - x2) * hc * v1
-            out["v"] = (6 * x2 - 6 * xc) * (q0 - q1) / hc + (3 * x2 - 4 * xc + 1) * v0 + (3 * x2 - 2 * xc) * v1
+            out["q"], out["v"] = cubic_hermite(values["q"], values["v"], t_nodes, t, i)
         for name, array in values.items():
             if name in out:
                 continue

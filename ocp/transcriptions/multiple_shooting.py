@@ -56,9 +56,11 @@ import copy
 import casadi as ca
 import numpy as np
 
-from ocp.assembly import Block, Layout, Stage
+from ocp.assembly import Layout, Stage
 from ocp.contacts.embedded import Embedded
-from ocp.transcriptions.common import bounds, interpolate, linear_guess, node_bounds, sample_times, stack, steps
+from ocp.transcriptions.common import (bounds, cubic_hermite, interpolate, linear_guess, node_bounds, sample_times,
+                                       stack, steps)
+from ocp.transcriptions.midpoint import Midpoint
 
 NODES, INTERVALS = "nodes", "intervals"
 
@@ -152,11 +154,8 @@ class MultipleShooting:
     def parameter_values(self, task) -> dict:
         return {"dt": task.T / task.N}
 
-    def layout(self, nq: int, N: int, variables: dict[str, tuple[int, int]]) -> Layout:
-        blocks = [Block("q", (N + 1, nq), NODES), Block("v", (N + 1, nq), NODES), Block("u", (N, nq), INTERVALS)]
-        # A (rows, cols) symbol per interval is stored (N, cols, rows): vec order, time-major.
-        blocks += [Block(name, (N, *shape[::-1]), INTERVALS) for name, shape in variables.items()]
-        return Layout(tuple(blocks))
+    #: The midpoint rule's blocks, so that a solution of one starts the other.
+    layout = Midpoint.layout
 
     @staticmethod
     def times(grid: str, t_nodes: np.ndarray) -> np.ndarray:
@@ -296,15 +295,7 @@ class MultipleShooting:
         hermite = "q" in values and "v" in values and grids.get("q") == NODES and grids.get("v") == NODES
         out = {}
         if hermite:
-            q, v = np.asarray(values["q"], dtype=float), np.asarray(values["v"], dtype=float)
-            i = interval
-            h = (t_nodes[i + 1] - t_nodes[i])[:, None]
-            x = np.clip((t - t_nodes[i]) / (t_nodes[i + 1] - t_nodes[i]), 0.0, 1.0)[:, None]
-            x2, x3 = x * x, x * x * x
-            q0, q1, v0, v1 = q[i], q[i + 1], v[i], v[i + 1]
-            out["q"] = (2 * x3 - 3 * x2 + 1) * q0 + (x3 - 2 * x2 + x) * h * v0 + (3 * x2 - 2 * x3) * q1 \
-                + (x3 - x2) * h * v1
-            out["v"] = (6 * x2 - 6 * x) * (q0 - q1) / h + (3 * x2 - 4 * x + 1) * v0 + (3 * x2 - 2 * x) * v1
+            out["q"], out["v"] = cubic_hermite(values["q"], values["v"], t_nodes, t, interval)
         for name, array in values.items():
             if name in out:
                 continue

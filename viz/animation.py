@@ -147,7 +147,13 @@ def _draw(vis, result, fps: int) -> None:
                 node.set_transform(T)
                 node.set_property("scale", "vector3", [1.0, length, 1.0])
     vis.set_animation(anim, play=True, repetitions=1000)
-    # Look at the plane of motion from the side (meshcat's camera frame is y-up, z towards us).
+    side_view(vis, result)
+
+
+def side_view(vis, result) -> None:
+    """Look at the plane of motion from the side (meshcat's camera frame is y-up, z towards us)."""
+    import meshcat.transformations as tf
+
     target, distance = _framing(result)
     vis["/Cameras/default"].set_transform(tf.translation_matrix([target[0], 0.0, target[1]]))
     vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, 0.0, distance])

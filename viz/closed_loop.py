@@ -112,7 +112,7 @@ def _draw(vis, result, ghost, fps: int) -> None:
     from meshcat.animation import Animation
     from pinocchio.visualize import MeshcatVisualizer
 
-    from viz.animation import ROOT, _framing, _urdf_text
+    from viz.animation import ROOT, _urdf_text, side_view
 
     with tempfile.TemporaryDirectory(prefix="getup-urdf-") as tmp:
         urdf = Path(tmp, "robot.urdf")
@@ -142,11 +142,7 @@ def _draw(vis, result, ghost, fps: int) -> None:
                 for obj, placement in zip(visual.geometryObjects, vdata.oMg):
                     frame[viz.getViewerNodeName(obj, pin.GeometryType.VISUAL)].set_transform(placement.homogeneous)
     vis.set_animation(anim, play=True, repetitions=1000)
-    target, distance = _framing(result)
-    vis["/Cameras/default"].set_transform(tf.translation_matrix([target[0], 0.0, target[1]]))
-    vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, 0.0, distance])
-    vis["/Grid"].set_property("visible", False)
-    vis["/Axes"].set_property("visible", False)
+    side_view(vis, result)
 
 
 def export_html(result, plan, path, fps: int = 30) -> Path:

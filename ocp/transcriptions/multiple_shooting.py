@@ -58,8 +58,7 @@ import numpy as np
 
 from ocp.assembly import Layout, Stage
 from ocp.contacts.embedded import Embedded
-from ocp.transcriptions.common import (bounds, cubic_hermite, interpolate, linear_guess, node_bounds, sample_times,
-                                       stack, steps)
+from ocp.transcriptions.common import cubic_hermite, interpolate, node_bounds, sample_times, stack, steps
 from ocp.transcriptions.midpoint import Midpoint
 
 NODES, INTERVALS = "nodes", "intervals"
@@ -269,17 +268,9 @@ class MultipleShooting:
                          {"never_inline": self.calls == "substep"})
         return lambda q, v, s, delta, ds: fn(q, v, u, form.p, s, delta, ds)
 
-    def bounds(self, layout: Layout, lower, upper, start, goal, start_velocity=None, goal_velocity=None,
-               goal_node=None) -> tuple[np.ndarray, np.ndarray]:
-        """Joint bounds on every node; start and goal fixed, at rest unless their velocities are
-        given, the goal held from ``goal_node`` on if given (:func:`common.bounds`)."""
-        return bounds(layout, lower, upper, start, goal, start_velocity=start_velocity, goal_velocity=goal_velocity,
-                      goal_node=goal_node)
-
-    def initial_guess(self, layout: Layout, start, goal, T: float, nodes=None) -> dict[str, np.ndarray]:
-        """Section 4.1.4, as the midpoint rule's: angles interpolated linearly, their constant
-        rate, zero torques."""
-        return linear_guess(layout, start, goal, T, nodes)
+    #: As the midpoint rule: joint bounds on every node, the ends fixed; the linear guess of 4.1.4.
+    bounds = Midpoint.bounds
+    initial_guess = Midpoint.initial_guess
 
     # -- reading a solution ---------------------------------------------------------------------
 

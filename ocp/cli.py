@@ -89,7 +89,7 @@ def _solve(args: argparse.Namespace) -> int:
             args.task, backend=args.backend, contacts=args.contacts, inactive=args.inactive,
             pseudo_static=args.pseudo_static, N=args.N, T=args.T, verbose=verbose,
             warm_start=args.warm_start, compiled=not args.no_compile, transcription=scheme,
-            refine=args.refine, max_intervals=args.max_intervals, fidelity=args.fidelity,
+            refine=args.refine, max_intervals=args.max_intervals, fidelity=args.fidelity, coarse=args.coarse,
         )
         with _named_as(stage, out):
             result.save(stage)  # a failed solve is written too: its figures and page say FAILED
@@ -306,6 +306,8 @@ def main(argv: list[str] | None = None) -> int:
     solve.add_argument("--refine", type=_positive_float, default=None, metavar="TOL",
                        help="refine the grid until every interval re-integrates within TOL rad")
     solve.add_argument("--max-intervals", type=_positive_int, default=1000, help="most intervals refinement may use")
+    solve.add_argument("--coarse", type=_positive_int, default=None, metavar="N",
+                       help="solve on N intervals first and start the full dynamics from it (long grids)")
     solve.add_argument("--no-fidelity", dest="fidelity", action="store_false",
                        help="skip re-integrating the intervals with CVODES")
     verbosity = solve.add_mutually_exclusive_group()

@@ -223,7 +223,7 @@ class Problem:
               warm_start: bool = False, pseudo_static: bool = True, task: Task | None = None,
               fidelity: bool = True, refine: float | None = None, max_intervals: int = 1000,
               budget=None, start_velocity=None, goal_velocity=None, goal_node: int | None = None,
-              iterate: dict | None = None, clock=None) -> Result:
+              iterate: dict | None = None, clock=None, coarse: int | None = None) -> Result:
         """Solve with new values (each None keeps the task's) and return a :class:`Result`.
 
         Parameters
@@ -264,7 +264,18 @@ class Problem:
         clock
             (s0, scale): the time-varying terms read s0 + scale t / T (a re-plan over part of a
             task, :mod:`ocp.mpc`); for a scheme built with ``clock=True``.
+        coarse
+            Intervals of a coarse grid to solve first (PS+D or D as ``pseudo_static`` says, a
+            Problem of the same kind), its solution sampled onto this grid to start the full
+            dynamics here (D): on long grids the pseudo-static phase from the linear guess
+            diverges (N = 2000); the coarse phases lead the Result's phases.
         """
+        if coarse is not None:
+            return self._from_coarse(coarse, weights=weights, contact=contact, foot=foot, start=start, goal=goal,
+                                     T=T, q_lower=q_lower, q_upper=q_upper, initial_guess=initial_guess,
+                                     pseudo_static=pseudo_static, task=task, fidelity=fidelity, refine=refine,
+                                     max_intervals=max_intervals, budget=budget, moving=(start_velocity, goal_velocity,
+                                                                                         goal_node, iterate, clock))
         moving = {k: v for k, v in (("start_velocity", start_velocity), ("goal_velocity", goal_velocity),
                                     ("goal_node", goal_node)) if v is not None}
         if refine is not None and (moving or iterate is not None):
@@ -368,6 +379,36 @@ class Problem:
 
             result.validation["fidelity"] = check.check(result, self.model)
         result.iterate = {"x": x, "lam_x": np.array(sol["lam_x"]).ravel(), "lam_g": np.array(sol["lam_g"]).ravel()}
+        return result
+
+    def _from_coarse(self, coarse, *, initial_guess, pseudo_static, task, moving, **values) -> Result:
+        """``solve(coarse=...)``: the task on ``coarse`` uniform intervals, then this grid from it."""
+        from ocp.refine import resampled
+
+        if isinstance(coarse, bool) or not isinstance(coarse, (int, np.integer)) or not 0 < coarse < self.task.N:
+            raise ValueError(f"coarse must be a number of intervals between 1 and N - 1 = {self.task.N - 1}, "
+                             f"got {coarse!r}")
+        if initial_guess is not None or task is not None or any(v is not None for v in moving):
+            raise ValueError("coarse starts from the linear guess of the task's own values: it takes none of "
+                             "initial_guess, task, start_velocity, goal_velocity, goal_node, iterate, clock")
+        if self.budgets:
+            raise ValueError("coarse does not take budgets")
+        rough = Problem(self.task.with_options(N=int(coarse), grid=None), model=self.model, transcription=self.scheme,
+                        contacts=self.contacts, inactive=self.inactive, compiled=self.compiled,
+                        parallel=self.parallel, ipopt=self.ipopt, verbose=self.verbose)
+        first = rough.solve(pseudo_static=pseudo_static, fidelity=False,
+                            **{k: v for k, v in values.items() if k not in ("fidelity", "refine", "max_intervals",
+                                                                            "budget")})
+        if not first.success:
+            return first  # a failed coarse solve is the answer, never a start
+        fine_task = self.with_values(*(values[k] for k in ("weights", "contact", "foot", "start", "goal", "T",
+                                                            "q_lower", "q_upper")))
+        result = self.solve(initial_guess=resampled(first, fine_task), pseudo_static=False, task=fine_task,
+                            fidelity=values["fidelity"], refine=values["refine"],
+                            max_intervals=values["max_intervals"], budget=values["budget"])
+        coarse_phases = [replace(ph, name=f"coarse_{ph.name}") for ph in first.phases]
+        result.phases[:0] = coarse_phases
+        result.options["coarse"] = int(coarse)
         return result
 
     def _guess(self, nlp: NLP, task: Task, p: np.ndarray, known: dict | None) -> np.ndarray:

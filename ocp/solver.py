@@ -28,6 +28,7 @@ def solve(
     fidelity: bool = True,
     refine: float | None = None,
     max_intervals: int = 1000,
+    coarse: int | None = None,
     **task_changes,
 ) -> Result:
     """Solve ``task`` (a benchmark name or a :class:`~ocp.tasks.Task`) and return a Result.
@@ -51,7 +52,7 @@ def solve(
     problem = Problem(task, backend=backend, transcription=transcription, contacts=contacts, inactive=inactive,
                       model=model, compiled=compiled, parallel=parallel, ipopt=ipopt, verbose=verbose)
     return problem.solve(weights=weights, contact=contact, T=T, warm_start=warm_start, pseudo_static=pseudo_static,
-                         fidelity=fidelity, refine=refine, max_intervals=max_intervals)
+                         fidelity=fidelity, refine=refine, max_intervals=max_intervals, coarse=coarse)
 
 
 __all__ = ["IPOPT_DEFAULTS", "WARM_START", "solve"]

@@ -96,3 +96,23 @@ def test_kappa_sweep_searches_its_postures_with_the_swept_kappa(models, task):
         assert row["result"].definition.contact.kappa == row["value"]
     # A softer ground sinks the resting body deeper: its posture turns further about the ankle.
     assert abs(rows[0]["goal"][0] - rows[1]["goal"][0]) > math.radians(1e-3)
+
+
+@pytest.mark.solve
+def test_a_coarse_start_solves_the_task(models):
+    """solve(coarse=M): the task on M intervals first (PS+D), sampled onto N to start D there;
+    its phases lead the Result's, and it ends within 1 % of the plain PS+D solve's cost (0.2 % here:
+    a neighbouring optimum)."""
+    task = humanoid_task("standing_to_supine").with_options(N=40)
+    problem = Problem(task, model=models["pinocchio"])
+    plain = problem.solve(fidelity=False)
+    started = problem.solve(coarse=10, fidelity=False)
+    assert started.success, started.summary()
+    assert [p.name for p in started.phases] == ["coarse_pseudo_static", "coarse_dynamic", "dynamic"]
+    assert started.options["coarse"] == 10 and started.q.shape == plain.q.shape
+    assert sum(started.costs.values()) == pytest.approx(sum(plain.costs.values()), rel=1e-2)
+    for bad in (0, 40, 2.5, True):
+        with pytest.raises(ValueError, match="coarse must be a number of intervals between 1 and N - 1 = 39"):
+            problem.solve(coarse=bad)
+    with pytest.raises(ValueError, match="coarse starts from the linear guess"):
+        problem.solve(coarse=10, initial_guess=plain)

@@ -323,8 +323,16 @@ def test_figures_and_animation_of_the_swing_ups(tmp_path):
         for path in paths[:-1]:
             assert not_blank(path), path
         page = tmp_path / name / "animation.html"
-        screenshot(page, tmp_path / f"{name}.png")
-        assert orange_pixels(tmp_path / f"{name}.png") > 100, name  # the orange lower link or pole
+        # These robots are thin (about 200 orange pixels): on a loaded machine headless Chromium can
+        # take its screenshot before the scene is drawn (under 50, as an empty page), so the best
+        # of three shots counts; a page that never draws the robot still fails.
+        drawn = 0
+        for shot in range(3):
+            screenshot(page, tmp_path / f"{name}{shot}.png")
+            drawn = max(drawn, orange_pixels(tmp_path / f"{name}{shot}.png"))
+            if drawn > 100:
+                break
+        assert drawn > 100, name  # the orange lower link or pole
 
 
 @pytest.mark.solve

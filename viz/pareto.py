@@ -11,16 +11,20 @@ import numpy as np
 from viz.figures import FRAME_PERIOD, _frames, _stick
 
 
+def _strip(ax, result, idx, spacing: float, lw: float) -> None:
+    """The postures at nodes ``idx`` side by side, ``spacing`` m apart, the contacts circled."""
+    active = [result.point_names.index(n) for n in result.active]
+    for j, i in enumerate(idx):
+        _stick(ax, result.points[i], j * spacing, "tab:blue", contacts=active)
+    ax.axhline(0.0, color="0.3", lw=lw)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+
+
 def _poses(ax, result, frames: int = 5) -> None:
     """A motion in one small axes: ``frames`` postures side by side, the contacts circled."""
     idx = np.linspace(0, len(result.t) - 1, frames).round().astype(int)
-    active = [result.point_names.index(n) for n in result.active]
-    spacing = max(1.2, np.ptp(result.points[:, 0, :]) + 0.2)
-    for j, i in enumerate(idx):
-        _stick(ax, result.points[i], j * spacing, "tab:blue", contacts=active)
-    ax.axhline(0.0, color="0.3", lw=0.8)
-    ax.set_aspect("equal")
-    ax.set_xticks([])
+    _strip(ax, result, idx, max(1.2, np.ptp(result.points[:, 0, :]) + 0.2), lw=0.8)
     ax.set_yticks([])
 
 
@@ -83,13 +87,7 @@ def optima(results, labels=None, period: float = FRAME_PERIOD):
     width = max(len(fr) for fr in frames)
     fig, axes = plt.subplots(len(results), 1, figsize=(1.4 * width + 1, 2.2 * len(results)), squeeze=False)
     for ax, result, fr, label in zip(axes[:, 0], results, frames, labels):
-        active = [result.point_names.index(n) for n in result.active]
-        spacing = max(1.6, np.ptp(result.points[:, 0, :]) + 0.4)
-        for j, i in enumerate(fr):
-            _stick(ax, result.points[i], j * spacing, "tab:blue", contacts=active)
-        ax.axhline(0.0, color="0.3", lw=1)
-        ax.set_aspect("equal")
-        ax.set_xticks([])
+        _strip(ax, result, fr, max(1.6, np.ptp(result.points[:, 0, :]) + 0.4), lw=1)
         ax.set_ylim(-0.2, max(1.6, result.points[:, 1, :].max() + 0.1))
         ax.set_title(label, fontsize=9, loc="left")
     fig.tight_layout()

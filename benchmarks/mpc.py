@@ -5,10 +5,13 @@ re-planned every period by :func:`ocp.mpc.closed_loop` for each horizon, and pri
 (BENCHMARKS.md, section "mpc") the p50, p95 and largest re-plan wall time, the iterations, and
 how each run ended, with the open loop's end.
 
-    python benchmarks/mpc.py [--N 200] [--horizons 40,full] [--modes ipopt,rti] [--push trunk,-80,0,2.5,0.2]
+    python benchmarks/mpc.py [--N 200] [--horizons 40,full] [--modes ipopt,rti] [--hessians cost,exact]
+                             [--dampings 0.1] [--push trunk,-80,0,2.5,0.2]
 
 Modes: ``ipopt`` re-solves fully every period; ``rti`` takes one SQP step per period (its
-first period is an Ipopt solve, not counted in its times; the QP's own share is reported).
+first period is an Ipopt solve, not counted in its times; the QP's own share is reported),
+once per Hessian of ``--hessians`` (the exact one with ProxQP; the cost Hessian with OSQP, once
+per damping of ``--dampings``).
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ def main() -> int:
     parser.add_argument("--N", type=int, default=200)
     parser.add_argument("--horizons", default="40,full", help="comma-separated intervals, or full (the remainder)")
     parser.add_argument("--modes", default="ipopt,rti", help="comma-separated: ipopt, rti")
+    parser.add_argument("--hessians", default="cost,exact", help="comma-separated, for rti: cost, exact")
+    parser.add_argument("--dampings", default=str(mpc.DAMPING), help="comma-separated, for the cost Hessian")
     parser.add_argument("--push", default="trunk,-80,0,2.5,0.2")
     args = parser.parse_args()
     push = parse_push(args.push)
@@ -45,6 +50,16 @@ def main() -> int:
     for mode in modes:
         if mode not in mpc.MODES:
             parser.error(f"--modes: unknown mode {mode!r} (one of {', '.join(mpc.MODES)})")
+    hessians = args.hessians.split(",")
+    for hessian in hessians:
+        if hessian not in mpc.HESSIANS:
+            parser.error(f"--hessians: unknown Hessian {hessian!r} (one of {', '.join(mpc.HESSIANS)})")
+    try:
+        dampings = [float(d) for d in args.dampings.split(",")]
+    except ValueError:
+        parser.error(f"--dampings: not numbers: {args.dampings!r}")
+    settings = [(mode, h, d) for mode in modes for h in (hessians if mode == "rti" else [None])
+                for d in (dampings if h == "cost" else [None])]
 
     model = robot.humanoid("pinocchio")
     plan = Problem(humanoid_task("supine_to_standing").with_options(N=args.N), model=model).solve(fidelity=False)
@@ -53,10 +68,11 @@ def main() -> int:
         return 1
     load = os.getloadavg()[0]
     rows, opened = [], None
-    for mode in modes:
+    for mode, hessian, damping in settings:
         for horizon in horizons:
             t0 = time.perf_counter()
             runs = mpc.closed_loop(plan, model, push=push, horizon=horizon, open_loop=opened is None, mode=mode,
+                                   hessian=hessian or "cost", damping=damping or mpc.DAMPING,
                                    log=lambda line: print(line, flush=True) if not line.startswith("period") or
                                    line.split()[1].endswith("0") else None)
             opened = opened or runs.get("open_loop")
@@ -64,16 +80,20 @@ def main() -> int:
             m = closed.validation["mpc"]
             timed = [p for p in m["periods"] if mode == "ipopt" or p["solver"] == "rti"]
             its = [p["iterations"] for p in timed] or [0]
-            rows.append((mode, horizon, closed, m, its, timed, time.perf_counter() - t0))
+            label = (mode if mode == "ipopt" else f"rti, exact Hessian ({m['qpsol']})" if hessian == "exact" else
+                     f"rti, cost Hessian damped by {damping:g} ({m['qpsol']})")
+            rows.append((label, horizon, closed, m, its, timed, time.perf_counter() - t0))
     lines = [
         "## Closed loop: re-plan times",
         "",
-        f"`python benchmarks/mpc.py --N {args.N} --horizons {args.horizons} --push {args.push}` on {date.today()}; "
+        f"`python benchmarks/mpc.py --N {args.N} --horizons {args.horizons} --modes {args.modes} --hessians "
+        f"{args.hessians} --dampings {args.dampings} --push {args.push}` on {date.today()}; "
         f"{machine()}; load average {load:.1f} when it started (the machine is shared: times are wall times).",
         f"supine → standing planned at N = {args.N} (a re-plan every {1000 * plan.t[-1] / args.N:.0f} ms), pushed "
         f"{push.describe()}, simulated for T + 1 s. ipopt: every period one Ipopt re-solve warm-started from the "
-        f"shifted previous solution (primal and dual). rti: every period one SQP step from it (exact Hessian, one "
-        f"{mpc.QPSOL} QP; its first period's Ipopt solve is not counted); \"QP\" is the QP solver's share.",
+        f"shifted previous solution (primal and dual). rti: every period one SQP step from it, one QP (its first "
+        f"period's Ipopt solve is not counted): on the cost's Hessian damped on the states and torques (the "
+        f"default damping is {mpc.DAMPING:g}), or on the exact Lagrangian Hessian; \"QP\" is the QP solver's share.",
         "",
         "| mode | horizon | p50 (ms) | p95 (ms) | max (ms) | QP p50 (ms) | iterations p50 / max | re-plans | end of the run |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",

@@ -66,7 +66,7 @@ def one(task_name: str, impl: str, N: int, max_wall: float | None) -> dict:
     if impl == "naive":
         for static in (True, False):
             naive(problem.nlp(static))
-    result = problem.solve(fidelity=False)
+    result = problem.solve(fidelity=False, coarse=None)  # the plain PS+D path, even at N = 2000
     phases = [{"name": ph.name, "iterations": ph.iterations, "wall": ph.wall_time, "status": ph.status,
                **{k: ph.timings.get(f"t_wall_{k}", 0.0) for k in FUNCTIONS}} for ph in result.phases]
     return {"task": task_name, "impl": impl, "N": N, "success": result.success, "iterations": result.iterations,

@@ -42,6 +42,14 @@ def _folder(text: str) -> Path:
     return Path(text)
 
 
+def _coarse(text: str):
+    """--coarse: a number of intervals, 0 for none, or auto."""
+    if text == "auto":
+        return text
+    value = _nonnegative_int(text)
+    return value or None
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -228,7 +236,7 @@ def _mpc(args: argparse.Namespace) -> int:
         raise ValueError(f"--settle must be a non-negative number of seconds, got {args.settle}")
     import casadi
 
-    if args.mode == "rti" and not casadi.has_conic(args.qpsol):
+    if args.mode == "rti" and args.qpsol is not None and not casadi.has_conic(args.qpsol):
         raise ValueError(f"--qpsol {args.qpsol!r} is not a QP solver of this casadi")
     if push is not None and push.start >= task.T + args.settle:
         raise ValueError(f"--push starts at {push.start:g} s, after the run ends ({task.T + args.settle:g} s)")
@@ -246,7 +254,8 @@ def _mpc(args: argparse.Namespace) -> int:
             print(f"getup mpc: the plan of {args.task} did not converge: {plan.failure}", file=sys.stderr)
             return DID_NOT_CONVERGE
         runs = mpc.closed_loop(plan, model, push=push, horizon=args.horizon, settle=args.settle, mode=args.mode,
-                               qpsol=args.qpsol, log=lambda line: print(line, flush=True))
+                               qpsol=args.qpsol, hessian=args.hessian,
+                               damping=args.damping or mpc.DAMPING, log=lambda line: print(line, flush=True))
         with _named_as(stage, out):
             plan.save(stage / "plan")
             for name, result in runs.items():
@@ -306,8 +315,9 @@ def main(argv: list[str] | None = None) -> int:
     solve.add_argument("--refine", type=_positive_float, default=None, metavar="TOL",
                        help="refine the grid until every interval re-integrates within TOL rad")
     solve.add_argument("--max-intervals", type=_positive_int, default=1000, help="most intervals refinement may use")
-    solve.add_argument("--coarse", type=_positive_int, default=None, metavar="N",
-                       help="solve on N intervals first and start the full dynamics from it (long grids)")
+    solve.add_argument("--coarse", type=_coarse, default="auto", metavar="N",
+                       help="solve on N intervals first and start the full dynamics from it; 0: never "
+                            "(default: N / 10 above 1000 intervals)")
     solve.add_argument("--no-fidelity", dest="fidelity", action="store_false",
                        help="skip re-integrating the intervals with CVODES")
     verbosity = solve.add_mutually_exclusive_group()
@@ -365,7 +375,12 @@ def main(argv: list[str] | None = None) -> int:
     mpc.add_argument("--settle", type=float, default=1.0, help="s to go on after the task's end (default 1)")
     mpc.add_argument("--mode", choices=("ipopt", "rti"), default="ipopt",
                      help="ipopt: a full re-solve every period; rti: one SQP step per period (default ipopt)")
-    mpc.add_argument("--qpsol", default="proxqp", help="the rti mode's QP solver, a casadi conic (default proxqp)")
+    mpc.add_argument("--hessian", choices=("cost", "exact"), default="cost",
+                     help="the rti mode's Hessian: the cost's, damped (default), or the exact Lagrangian's")
+    mpc.add_argument("--damping", type=_positive_float, default=None,
+                     help="the cost Hessian's damping on the states and torques (default ocp.mpc.DAMPING)")
+    mpc.add_argument("--qpsol", default=None,
+                     help="the rti mode's QP solver, a casadi conic (default osqp on the cost Hessian, proxqp on the exact)")
     mpc.add_argument("--no-figures", dest="figures", action="store_false", help="write only the Results")
     mpc.set_defaults(run=_mpc)
 

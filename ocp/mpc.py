@@ -22,11 +22,17 @@ Modes (``mode``):
 - "ipopt" (default): every period a full Ipopt re-solve, warm-started primal and dual.
 - "rti": the real-time iteration. The first period is a full Ipopt solve (the RTI needs a
   converged primal-dual point to start from); every later period takes exactly one SQP step
-  from the shifted previous point: the NLP's own compiled gradient, constraint Jacobian and
-  exact Lagrangian Hessian (``BlockNLP``'s Functions, the ones Ipopt gets) at that point, one QP
-  in the step solved by ``ca.conic`` (``qpsol``, ProxQP by default: see :class:`RealTimeIteration`),
-  the full step taken and the QP's multipliers kept as the next point's. A QP that fails is
-  recorded with its status and ends the run (its torques are never applied).
+  from the shifted previous point: the NLP's own compiled gradient and constraint Jacobian
+  (``BlockNLP``'s Functions, the ones Ipopt gets) at that point, one QP in the step solved by
+  ``ca.conic`` (``qpsol``), the full step taken and the QP's multipliers kept as the next
+  point's. A QP that fails is recorded with its status and ends the run (its torques are never
+  applied). Its Hessian (``hessian``, see :class:`RealTimeIteration`):
+
+  - "cost" (default): the cost's own Hessian, the constraints' curvature dropped, each stage's
+    piece made positive semi-definite and the states and torques damped by ``damping`` (a
+    Gauss-Newton-type Hessian, as acados' RTI uses): convex, so OSQP solves it, warm-started.
+  - "exact": the exact Lagrangian Hessian, indefinite (the stiff contact law), which only
+    ProxQP of the wheel's solvers takes, in about half a second.
 
 The simulator pauses while a re-plan runs (its torques act from the period's start: the
 computation delay is not modelled); each re-plan's wall time is recorded.
@@ -52,13 +58,24 @@ MIN_INTERVALS = 10  # the goal is never asked for sooner than this many interval
 SETTLE = 1.0  # s the runs go on after the task's end, holding the goal
 BOUND_SLACK = math.radians(2.0)  # rad: how far past a joint limit a measured angle may be
 MODES = ("ipopt", "rti")
-#: The RTI's QP solver and its settings. Measured on one re-plan's QP (N = 200, horizon 40: 770
-#: variables, 760 rows): ProxQP on the exact Hessian is the only one of the wheel's solvers that
-#: both converges and lands near Ipopt's re-solve; OSQP is inexact, qrqp cycles, HiGHS and OSQP
-#: need a convex Hessian (ours is indefinite, only its reduced Hessian is positive), and HPIPM's
-#: structure detection rejects the block layout (BENCHMARKS.md, "Closed loop").
-QPSOL = "proxqp"
-QPSOL_OPTIONS = {"proxqp": {"proxqp": {"eps_abs": 1e-6, "max_iter": 10000}}}  # by solver
+#: The RTI's QP solver by Hessian, and each solver's settings (re-plans at N = 200, horizon 40:
+#: 770 variables, 760 rows; BENCHMARKS.md, "Closed loop"). On the exact Hessian ProxQP is the
+#: only one of the wheel's solvers that both converges and lands near Ipopt's re-solve (qrqp
+#: cycles; HiGHS and OSQP need a convex Hessian: ours is indefinite, only its reduced Hessian is
+#: positive). On the cost Hessian OSQP is an order of magnitude faster than ProxQP and qpOASES;
+#: over-relaxation 1.8 and the tolerance 3e-3 roughly halve its time and still stand up after
+#: the push. HPIPM needs explicit stages, x_{k+1} = A x_k + B u_k, which the midpoint rule's rows
+#: are not; eliminating each interval's next state and contact forces gives that form exactly,
+#: but HPIPM (through casadi) did not converge on the re-plans' QPs that way (README, "Closed loop").
+QPSOL = {"exact": "proxqp", "cost": "osqp"}
+QPSOL_OPTIONS = {"proxqp": {"proxqp": {"eps_abs": 1e-6, "max_iter": 10000}},
+                 "osqp": {"osqp": {"eps_abs": 3e-3, "eps_rel": 3e-3, "alpha": 1.8, "max_iter": 20000, "verbose": False,
+                                   "polish": False}}}
+HESSIANS = ("cost", "exact")
+#: The cost Hessian's damping on the states and torques (one number against a cost whose
+#: curvature reaches 3e3; the torques' own curvature is their weight): benchmarks/mpc.py
+#: --dampings compares values.
+DAMPING = 0.1
 
 
 def shift(nlp, iterate: dict) -> dict:
@@ -112,16 +129,20 @@ class Replanner:
     mode
         "ipopt" (a full re-solve every period) or "rti" (one SQP step; see the module).
     qpsol, qpsol_options
-        The RTI's QP solver (a ``ca.conic`` plugin) and its options.
+        The RTI's QP solver (a ``ca.conic`` plugin; None: ``QPSOL[hessian]``) and its options
+        (None: ``QPSOL_OPTIONS``).
+    hessian, damping
+        The RTI's Hessian, "cost" or "exact", and the cost Hessian's damping (:class:`RealTimeIteration`).
     """
 
     def __init__(self, plan: Result, model, horizon: int | None = None, min_intervals: int = MIN_INTERVALS,
                  contacts: str | None = None, inactive: str | None = None, log=None, mode: str = "ipopt",
-                 qpsol: str = QPSOL, qpsol_options: dict | None = None):
+                 qpsol: str | None = None, qpsol_options: dict | None = None, hessian: str = "cost",
+                 damping: float = DAMPING):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-        if mode == "rti" and not ca.has_conic(qpsol):
-            raise ValueError(f"qpsol {qpsol!r} is not a QP solver of this casadi")
+        if mode == "rti":  # named before anything is built
+            _rti_settings(qpsol, hessian, damping)
         self.mode = mode
         task = plan.definition
         if task is None or task.grid is not None:
@@ -141,8 +162,8 @@ class Replanner:
         self.log = log
         self.previous: dict | None = None  # the last re-plan's iterate
         self.records: list[dict] = []
-        self.rti = (RealTimeIteration(self.problem.nlp(False), qpsol, QPSOL_OPTIONS.get(qpsol, {}) if qpsol_options is None
-                                      else qpsol_options) if mode == "rti" else None)
+        self.rti = (RealTimeIteration(self.problem.nlp(False), qpsol, qpsol_options, hessian=hessian, damping=damping)
+                    if mode == "rti" else None)
 
     def targets(self, k: int) -> dict:
         """The re-plan's goal at period k: the plan's state at the horizon's end, or the task's
@@ -241,7 +262,9 @@ class Replanner:
         times = np.array([r["solve_time"] for r in timed])
         stats = {f"p{p}": float(np.percentile(times, p)) for p in (50, 95)} if times.size else {}
         if self.mode == "rti":
-            stats["qpsol"] = self.rti.qpsol
+            stats["qpsol"], stats["hessian"] = self.rti.qpsol, self.rti.hessian
+            if self.rti.hessian == "cost":
+                stats["damping"] = self.rti.damping
             stats["initial_solve_time"] = next((r["solve_time"] for r in self.records if r["solver"] == "ipopt"),
                                                math.nan)
         return {"mode": self.mode, "horizon": self.horizon, "min_intervals": self.min_intervals, "period": self.dt,
@@ -249,45 +272,141 @@ class Replanner:
                 "failed": sum(not r["success"] for r in self.records)}
 
 
+def _rti_settings(qpsol: str | None, hessian: str, damping: float) -> str:
+    """The RTI's QP solver for these settings; errors that name a bad one."""
+    if hessian not in HESSIANS:
+        raise ValueError(f"hessian must be one of {', '.join(HESSIANS)}, got {hessian!r}")
+    if hessian == "cost" and not (isinstance(damping, (int, float)) and math.isfinite(damping) and damping > 0):
+        raise ValueError(f"damping must be a positive number, got {damping}")
+    qpsol = qpsol or QPSOL[hessian]
+    if not ca.has_conic(qpsol):
+        raise ValueError(f"qpsol {qpsol!r} is not a QP solver of this casadi")
+    return qpsol
+
+
+class _CostCurvature:
+    """The RTI's "cost" Hessian: each piece's cost Hessian (a stage's, in its own few variables)
+    projected onto the positive semi-definite matrices, summed into the NLP's, plus ``damping``
+    on the diagonal of the states and torques.
+
+    Projected piece by piece because the cost's Hessian is indefinite (the hand height's W y^2
+    curves with y's own curvature) and a convex QP solver needs it positive; a sum of positive
+    pieces is. A stage whose cost
+    Hessian does not depend on its variables (the torques' and accelerations' squares) is
+    projected once per value of the parameters it reads, and kept as a DM, because moving
+    arrays between casadi and numpy costs more than the projection.
+    """
+
+    def __init__(self, nlp, damping: float):
+        block = nlp.block
+        n, self.n_own = block.nx, block.n_own
+        index = nlp.layout.unpack(np.arange(n))
+        damped = np.concatenate([index[k].ravel() for k in ("q", "v", "u")])
+        diagonal = np.zeros(n)
+        diagonal[damped] = damping
+        self.damping = ca.diag(ca.DM(diagonal))
+        self.stages, total = [], self.damping.sparsity()
+        for stage in nlp.stages:
+            hessian = ca.hessian(stage.c, stage.z)[0]
+            if not ca.depends_on(stage.c, stage.z):
+                continue
+            nz = stage.z.numel()
+            rows = np.repeat(stage.index.T[:, :, None], nz, axis=2).ravel()  # entry (k, i, j) of the pieces
+            cols = np.repeat(stage.index.T[:, None, :], nz, axis=1).ravel()
+            # pieces overlap where they share variables (an interval's two nodes): sum them with a
+            # sparse matrix from the pieces' entries to the stage pattern's nonzeros
+            pattern = ca.Sparsity.triplet(n, n, rows.tolist(), cols.tolist())
+            r, c = pattern.get_triplet()
+            position = {(i, j): m for m, (i, j) in enumerate(zip(r, c))}
+            where = np.array([position[(i, j)] for i, j in zip(rows, cols)])
+            gather = ca.DM(ca.Sparsity.triplet(pattern.nnz(), len(where), where.tolist(), list(range(len(where)))),
+                           1.0)
+            constant = not ca.depends_on(hessian, stage.z)
+            reads = np.nonzero(np.array(ca.which_depends(ca.vec(hessian), stage.p, 1, False), dtype=bool))[0]
+            self.stages.append({
+                "stage": stage, "nz": nz, "pattern": pattern, "gather": gather, "constant": constant, "reads": reads,
+                "hessian": ca.Function(f"{stage.name}_cost_hessian", [stage.z, stage.p, stage.d], [hessian])
+                .map(stage.count), "cache": {}})
+            total = total + pattern
+        self.sparsity = total
+
+    def _projected(self, entry, x, p) -> ca.DM:
+        stage, nz = entry["stage"], entry["nz"]
+        count = stage.count
+        blocks = np.array(entry["hessian"](x[stage.index], p, stage.data)).reshape(nz, count, nz).transpose(1, 0, 2)
+        w, V = np.linalg.eigh((blocks + blocks.transpose(0, 2, 1)) / 2)
+        blocks = (V * np.maximum(w, 0.0)[:, None, :]) @ V.transpose(0, 2, 1)
+        return ca.DM(entry["pattern"], entry["gather"] @ ca.DM(blocks.ravel()))
+
+    def __call__(self, x, p) -> ca.DM:
+        p = np.asarray(p, dtype=float)[:self.n_own]
+        H = self.damping
+        for entry in self.stages:
+            if entry["constant"]:
+                key = p[entry["reads"]].tobytes()
+                if key not in entry["cache"]:
+                    entry["cache"] = {key: self._projected(entry, x, p)}  # one value kept: p rarely changes
+                H = H + entry["cache"][key]
+            else:
+                H = H + self._projected(entry, x, p)
+        return ca.DM(self.sparsity, H) if H.sparsity() != self.sparsity else H
+
+
 class RealTimeIteration:
     """One SQP step of a built NLP per call: the real-time iteration's work of a period.
 
     At the point (x, lam_x, lam_g) it evaluates the NLP's compiled gradient, constraint Jacobian
-    and exact Lagrangian Hessian (the Functions Ipopt gets, ``BlockNLP.options``) in one call,
-    solves the QP in the step d
+    and Hessian in one call, solves the QP in the step d
 
         min 1/2 d' H d + grad' d   s.t.   lbg - g <= J d <= ubg - g,   lbx - x <= d <= ubx - x
 
     with ``ca.conic(qpsol)``, and returns x + d with the QP's multipliers as the new ones (no
-    line search: the real-time iteration takes the full step).
+    line search: the real-time iteration takes the full step). At a KKT point of the NLP the
+    step is zero whichever H is used; H decides how the step moves off one.
 
     Why built here rather than with ``sqpmethod``: sqpmethod would re-evaluate these same
     Functions (through its ``cache``) and add its own bookkeeping, and its QP is the same; built
     here, the period's work is one Function call and one QP, and a failed QP is reported as it
-    is. The exact Hessian is indefinite (the stiff contact law; its reduced Hessian on the
-    constraints' null space is positive at the re-plans measured), so it is given as it is to a
-    QP solver that tolerates that (ProxQP) rather than convexified by hand.
+    is.
 
     Parameters
     ----------
     nlp
         A built :class:`ocp.problem.NLP` (its ``block`` holds the Functions).
     qpsol, options
-        The ``ca.conic`` plugin and its options.
+        The ``ca.conic`` plugin (None: ``QPSOL[hessian]``) and its options.
+    hessian
+        "cost": the cost's Hessian, stage piece by stage piece projected onto the positive
+        semi-definite matrices (:class:`_CostCurvature`), plus ``damping`` on the diagonal of
+        the states and torques (the contact variables carry no cost and are fixed by the contact
+        law's rows), so a convex QP solver takes it. "exact": the Lagrangian's, indefinite (its
+        reduced Hessian on the constraints' null space is positive at the re-plans measured),
+        given as it is to a QP solver that tolerates that (ProxQP).
+    damping
+        The cost Hessian's diagonal damping (see ``DAMPING``).
     """
 
-    def __init__(self, nlp, qpsol: str = QPSOL, options: dict | None = None):
+    def __init__(self, nlp, qpsol: str | None = None, options: dict | None = None, hessian: str = "cost",
+                 damping: float = DAMPING):
+        qpsol = _rti_settings(qpsol, hessian, damping)
+        options = QPSOL_OPTIONS.get(qpsol, {}) if options is None else options
         block = nlp.block
         fns = block.options
         x, p, lam_g = ca.MX.sym("x", block.nx), ca.MX.sym("p", block.n_parameters), ca.MX.sym("lam_g", block.ng)
         f, grad = fns["grad_f"](x, p)
         g, jac = fns["jac_g"](x, p)
-        hess = fns["hess_lag"](x, p, 1.0, lam_g)
-        hess = hess + ca.triu(hess, False).T  # the full symmetric Hessian of the upper triangle
-        self.qp_data = ca.Function("rti_qp_data", [x, p, lam_g], [hess, grad, g, jac], ["x", "p", "lam_g"],
-                                   ["H", "grad", "g", "J"])
+        self.hessian, self.damping = hessian, float(damping)
         self.qpsol, self.nx, self.ng = qpsol, block.nx, block.ng
-        self.solver = ca.conic("rti_qp", qpsol, {"h": hess.sparsity(), "a": jac.sparsity()},
+        if hessian == "exact":
+            hess = fns["hess_lag"](x, p, 1.0, lam_g)
+            hess = hess + ca.triu(hess, False).T  # the full symmetric Hessian of the upper triangle
+            sparsity, outputs = hess.sparsity(), [hess, grad, g, jac]
+        else:
+            self.pieces = _CostCurvature(nlp, damping)
+            sparsity, outputs = self.pieces.sparsity, [grad, g, jac]
+        self.qp_data = ca.Function("rti_qp_data", [x, p, lam_g], outputs, ["x", "p", "lam_g"],
+                                   ["H", "grad", "g", "J"][4 - len(outputs):])
+        self.solver = ca.conic("rti_qp", qpsol, {"h": sparsity, "a": jac.sparsity()},
                                {"error_on_fail": False, **(options or {})})
 
     def step(self, point: dict, p, lbx, ubx, lbg, ubg) -> dict:
@@ -296,7 +415,11 @@ class RealTimeIteration:
         Returns {"success", "status", "iterate" (the new point), "step" (d), "qp_time" (s, the QP alone)}.
         """
         x = np.asarray(point["x"], dtype=float)
-        H, grad, g, J = self.qp_data(x, p, point["lam_g"])
+        if self.hessian == "exact":
+            H, grad, g, J = self.qp_data(x, p, point["lam_g"])
+        else:
+            grad, g, J = self.qp_data(x, p, point["lam_g"])
+            H = self.pieces(x, p)
         g = np.array(g).ravel()
         t0 = time.perf_counter()
         sol = self.solver(h=H, g=grad, a=J, lba=lbg - g, uba=ubg - g, lbx=lbx - x, ubx=ubx - x,
@@ -323,10 +446,11 @@ class OpenLoop:
 def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon: int | None = None,
                 settle: float = SETTLE, sample: float = simulate.SAMPLE,
                 tol: float = simulate.TOL, open_loop: bool = True, log=None, mode: str = "ipopt",
-                qpsol: str = QPSOL) -> dict[str, Result]:
+                qpsol: str | None = None, hessian: str = "cost", damping: float = DAMPING) -> dict[str, Result]:
     """Simulate ``plan`` under ``push`` re-planned every period, and (``open_loop``) replayed.
 
-    ``mode`` is "ipopt" (a full re-solve every period) or "rti" (one SQP step with ``qpsol``).
+    ``mode`` is "ipopt" (a full re-solve every period) or "rti" (one SQP step with ``qpsol`` on
+    the ``hessian``: :class:`Replanner`).
 
     Returns {"closed_loop": Result, "open_loop": Result} of the simulated motions, each over
     the plan's T plus ``settle`` s (or until it failed); the closed loop's validation has the
@@ -343,9 +467,10 @@ def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon:
     period = task.T / task.N
     duration = task.T + settle
     out = {}
-    controller = Replanner(plan, model, horizon=horizon, log=log, mode=mode, qpsol=qpsol)
+    controller = Replanner(plan, model, horizon=horizon, log=log, mode=mode, qpsol=qpsol, hessian=hessian,
+                           damping=damping)
     if log:
-        how = "Ipopt" if mode == "ipopt" else f"one SQP step with {qpsol}"
+        how = "Ipopt" if mode == "ipopt" else f"one SQP step, {hessian} Hessian, {controller.rti.qpsol}"
         log(f"closed loop: {task.name}, {'no push' if push is None else push.describe()}, re-planning every "
             f"{1000 * period:.0f} ms ({how}, horizon {controller.horizon} intervals)")
     trace = simulate.run(sim, x0, controller, period, duration, log=log)

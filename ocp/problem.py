@@ -49,6 +49,9 @@ WARM_START = {
     "warm_start_mult_bound_push": 1e-6,
 }
 
+#: ``solve(coarse="auto")``: grids longer than this start from a coarse solve on a tenth of their
+#: intervals (at N = 2000 the pseudo-static phase from the linear guess diverges; N = 1000 converges).
+COARSE_ABOVE = 1000
 DEFECT_TOL = 1e-6  # largest equality residual a valid solution may keep
 MARGIN_TOL = 1e-6  # largest violation of an inequality a valid solution may keep
 PENETRATION_TOL = 1e-3  # m: deepest a point without an active contact may go into the ground
@@ -223,7 +226,7 @@ class Problem:
               warm_start: bool = False, pseudo_static: bool = True, task: Task | None = None,
               fidelity: bool = True, refine: float | None = None, max_intervals: int = 1000,
               budget=None, start_velocity=None, goal_velocity=None, goal_node: int | None = None,
-              iterate: dict | None = None, clock=None, coarse: int | None = None) -> Result:
+              iterate: dict | None = None, clock=None, coarse: int | str | None = "auto") -> Result:
         """Solve with new values (each None keeps the task's) and return a :class:`Result`.
 
         Parameters
@@ -268,9 +271,18 @@ class Problem:
             Intervals of a coarse grid to solve first (PS+D or D as ``pseudo_static`` says, a
             Problem of the same kind), its solution sampled onto this grid to start the full
             dynamics here (D): on long grids the pseudo-static phase from the linear guess
-            diverges (N = 2000); the coarse phases lead the Result's phases.
+            diverges (N = 2000); the coarse phases lead the Result's phases. "auto" (default):
+            N // 10 on a uniform grid of more than :data:`COARSE_ABOVE` intervals started from the
+            linear guess (no initial_guess, task, moving ends, iterate, clock, budgets, refine or
+            warm_start), else none; None: none.
         """
+        if coarse == "auto":
+            plain = (initial_guess is None and task is None and refine is None and not self.budgets and not warm_start
+                     and all(v is None for v in (start_velocity, goal_velocity, goal_node, iterate, clock)))
+            coarse = self.task.N // 10 if plain and self.task.grid is None and self.task.N > COARSE_ABOVE else None
         if coarse is not None:
+            if warm_start:
+                raise ValueError("coarse does not take warm_start (its fine solve starts from the coarse primal only)")
             return self._from_coarse(coarse, weights=weights, contact=contact, foot=foot, start=start, goal=goal,
                                      T=T, q_lower=q_lower, q_upper=q_upper, initial_guess=initial_guess,
                                      pseudo_static=pseudo_static, task=task, fidelity=fidelity, refine=refine,

@@ -121,12 +121,19 @@ def test_the_cli_names_a_bad_push_before_any_work(push, message, tmp_path, capsy
     assert not (tmp_path / "out").exists()  # nothing was written
 
 
+# The cost Hessian's OSQP, tightened: this checks the QP's numbers, not the solver's speed.
+TIGHT = {"cost": {"osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 200000, "verbose": False, "polish": True}},
+         "exact": None}
+
+
 @pytest.mark.solve
-def test_an_rti_step_from_a_converged_re_plan_does_not_move(plan, models):
+@pytest.mark.parametrize("hessian", mpc.HESSIANS)
+def test_an_rti_step_from_a_converged_re_plan_does_not_move(plan, models, hessian):
     """The RTI's QP at an Ipopt re-plan's own primal-dual solution, with the numbers the RTI
-    computes for that re-plan, has a zero step: its p, bounds, Jacobian and Hessian are the
-    ones Ipopt solved (a wrong bound, clock or multiplier sign would move it)."""
-    replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti")
+    computes for that re-plan, has a zero step whichever its Hessian: its p, bounds, Jacobian
+    and gradient are the ones Ipopt solved (a wrong bound, clock or multiplier sign would move it)."""
+    replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti", hessian=hessian,
+                              qpsol_options=TIGHT[hessian])
     k = 5
     q, v = np.clip(plan.q[k], replanner.lower, replanner.upper), plan.v[k]
     aim = replanner.targets(k)
@@ -154,7 +161,8 @@ def test_the_rti_closed_loop_tracks_the_plan_and_recovers_from_a_small_push(plan
     assert _deviation(plan, calm) < np.radians(3.0)
     report = calm.validation["mpc"]
     periods = report["periods"]
-    assert report["mode"] == "rti" and report["qpsol"] == mpc.QPSOL and len(periods) == 30
+    assert report["mode"] == "rti" and report["hessian"] == "cost" and report["qpsol"] == "osqp"
+    assert report["damping"] == mpc.DAMPING and len(periods) == 30
     # one Ipopt solve to start from, then one SQP step (one QP) per period
     assert periods[0]["solver"] == "ipopt" and all(p["solver"] == "rti" and p["iterations"] == 1 for p in periods[1:])
     assert all(p["success"] for p in periods)
@@ -171,6 +179,10 @@ def test_bad_modes_and_qp_solvers_are_named(plan, models):
         mpc.Replanner(plan, models["pinocchio"], mode="sqp")
     with pytest.raises(ValueError, match="qpsol 'nope' is not a QP solver"):
         mpc.Replanner(plan, models["pinocchio"], mode="rti", qpsol="nope")
+    with pytest.raises(ValueError, match="hessian must be one of cost, exact, got 'gn'"):
+        mpc.Replanner(plan, models["pinocchio"], mode="rti", hessian="gn")
+    with pytest.raises(ValueError, match="damping must be a positive number, got nan"):
+        mpc.Replanner(plan, models["pinocchio"], mode="rti", damping=float("nan"))
 
 
 def test_the_cli_names_a_bad_qp_solver_before_any_work(tmp_path, capsys):
@@ -178,3 +190,27 @@ def test_the_cli_names_a_bad_qp_solver_before_any_work(tmp_path, capsys):
         == BAD_INPUT
     assert "--qpsol 'nope' is not a QP solver" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_rti_cost_hessian_is_the_costs_made_convex_piece_by_piece(models):
+    """The cost's Hessian is indefinite (the hand height's curvature); the RTI's is positive
+    semi-definite, with the damping on its diagonal, and equal to the cost's wherever a piece is
+    convex already (the torques' rows: their squares)."""
+    task = humanoid_task("supine_to_standing").with_options(N=10, T=0.25)
+    problem = Problem(task, model=models["pinocchio"], transcription=Midpoint(clock=True))
+    nlp = problem.nlp(False)
+    p = nlp.form.spec.pack(nlp.form.parameter_values(problem.task, nlp.scheme.parameter_values(problem.task)))
+    x = np.random.default_rng(7).standard_normal(nlp.block.nx)
+    cost = nlp.block.options["hess_lag"](x, p, 1.0, np.zeros(nlp.block.ng))
+    cost = np.array(ca.DM(cost + ca.triu(cost, False).T))
+    convex = np.array(ca.DM(mpc._CostCurvature(nlp, 0.0)(x, p)))
+    damped = np.array(ca.DM(mpc._CostCurvature(nlp, 0.5)(x, p)))
+    assert np.linalg.eigvalsh(cost).min() < -1.0
+    assert np.linalg.eigvalsh(convex).min() > -1e-9 * np.abs(convex).max()
+    u = nlp.layout.unpack(np.arange(nlp.block.nx))["u"].ravel()
+    assert np.allclose(convex[u], cost[u], rtol=0, atol=1e-9 * np.abs(cost).max())
+    assert not np.allclose(convex, cost)
+    index = nlp.layout.unpack(np.arange(nlp.block.nx))
+    expected = np.zeros(nlp.block.nx)
+    expected[np.concatenate([index[k].ravel() for k in ("q", "v", "u")])] = 0.5  # not the contact forces
+    assert np.allclose(damped - convex, np.diag(expected), rtol=0, atol=1e-12)

@@ -116,3 +116,21 @@ def test_a_coarse_start_solves_the_task(models):
             problem.solve(coarse=bad)
     with pytest.raises(ValueError, match="coarse starts from the linear guess"):
         problem.solve(coarse=10, initial_guess=plain)
+
+
+@pytest.mark.solve
+def test_long_grids_start_from_a_coarse_solve_by_default(models, monkeypatch):
+    """coarse="auto": above COARSE_ABOVE intervals (lowered here to keep the test short) a
+    plain solve starts from N // 10 intervals; one given a start of its own, or coarse=None, does not."""
+    import ocp.problem
+
+    monkeypatch.setattr(ocp.problem, "COARSE_ABOVE", 99)
+    problem = Problem(humanoid_task("standing_to_supine").with_options(N=100), model=models["pinocchio"])
+    started = problem.solve(fidelity=False)
+    assert started.success, started.summary()
+    assert started.options["coarse"] == 10
+    assert [p.name for p in started.phases] == ["coarse_pseudo_static", "coarse_dynamic", "dynamic"]
+    for plain in (problem.solve(fidelity=False, initial_guess=started), problem.solve(fidelity=False, coarse=None)):
+        assert "coarse" not in plain.options and not any(p.name.startswith("coarse_") for p in plain.phases)
+    monkeypatch.setattr(ocp.problem, "COARSE_ABOVE", 100)
+    assert "coarse" not in problem.solve(fidelity=False).options

@@ -6,12 +6,12 @@ re-planned every period by :func:`ocp.mpc.closed_loop` for each horizon, and pri
 how each run ended, with the open loop's end.
 
     python benchmarks/mpc.py [--N 200] [--horizons 40,full] [--modes ipopt,rti] [--hessians cost,exact]
-                             [--dampings 0.1] [--push trunk,-80,0,2.5,0.2]
+                             [--cost-qpsols hpipm,osqp] [--dampings 0.1] [--push trunk,-80,0,2.5,0.2]
 
 Modes: ``ipopt`` re-solves fully every period; ``rti`` takes one SQP step per period (its
 first period is an Ipopt solve, not counted in its times; the QP's own share is reported),
-once per Hessian of ``--hessians`` (the exact one with ProxQP; the cost Hessian with OSQP, once
-per damping of ``--dampings``).
+once per Hessian of ``--hessians`` (the exact one with ProxQP; the cost Hessian once per QP
+solver of ``--cost-qpsols`` and damping of ``--dampings``).
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ def main() -> int:
     parser.add_argument("--horizons", default="40,full", help="comma-separated intervals, or full (the remainder)")
     parser.add_argument("--modes", default="ipopt,rti", help="comma-separated: ipopt, rti")
     parser.add_argument("--hessians", default="cost,exact", help="comma-separated, for rti: cost, exact")
+    parser.add_argument("--cost-qpsols", default=mpc.QPSOL["cost"], help="comma-separated, for the cost Hessian")
     parser.add_argument("--dampings", default=str(mpc.DAMPING), help="comma-separated, for the cost Hessian")
     parser.add_argument("--push", default="trunk,-80,0,2.5,0.2")
     args = parser.parse_args()
@@ -58,8 +59,9 @@ def main() -> int:
         dampings = [float(d) for d in args.dampings.split(",")]
     except ValueError:
         parser.error(f"--dampings: not numbers: {args.dampings!r}")
-    settings = [(mode, h, d) for mode in modes for h in (hessians if mode == "rti" else [None])
-                for d in (dampings if h == "cost" else [None])]
+    qpsols = args.cost_qpsols.split(",")
+    settings = [(mode, h, qp, d) for mode in modes for h in (hessians if mode == "rti" else [None])
+                for qp in (qpsols if h == "cost" else [None]) for d in (dampings if h == "cost" else [None])]
 
     model = robot.humanoid("pinocchio")
     plan = Problem(humanoid_task("supine_to_standing").with_options(N=args.N), model=model).solve(fidelity=False)
@@ -68,11 +70,11 @@ def main() -> int:
         return 1
     load = os.getloadavg()[0]
     rows, opened = [], None
-    for mode, hessian, damping in settings:
+    for mode, hessian, qpsol, damping in settings:
         for horizon in horizons:
             t0 = time.perf_counter()
             runs = mpc.closed_loop(plan, model, push=push, horizon=horizon, open_loop=opened is None, mode=mode,
-                                   hessian=hessian or "cost", damping=damping or mpc.DAMPING,
+                                   hessian=hessian or "cost", qpsol=qpsol, damping=damping or mpc.DAMPING,
                                    log=lambda line: print(line, flush=True) if not line.startswith("period") or
                                    line.split()[1].endswith("0") else None)
             opened = opened or runs.get("open_loop")
@@ -87,13 +89,15 @@ def main() -> int:
         "## Closed loop: re-plan times",
         "",
         f"`python benchmarks/mpc.py --N {args.N} --horizons {args.horizons} --modes {args.modes} --hessians "
-        f"{args.hessians} --dampings {args.dampings} --push {args.push}` on {date.today()}; "
+        f"{args.hessians} --cost-qpsols {args.cost_qpsols} --dampings {args.dampings} --push {args.push}` on "
+        f"{date.today()}; "
         f"{machine()}; load average {load:.1f} when it started (the machine is shared: times are wall times).",
         f"supine → standing planned at N = {args.N} (a re-plan every {1000 * plan.t[-1] / args.N:.0f} ms), pushed "
         f"{push.describe()}, simulated for T + 1 s. ipopt: every period one Ipopt re-solve warm-started from the "
         f"shifted previous solution (primal and dual). rti: every period one SQP step from it, one QP (its first "
         f"period's Ipopt solve is not counted): on the cost's Hessian damped on the states and torques (the "
-        f"default damping is {mpc.DAMPING:g}), or on the exact Lagrangian Hessian; \"QP\" is the QP solver's share.",
+        f"default damping is {mpc.DAMPING:g}), or on the exact Lagrangian Hessian; \"QP\" is the QP solver's share (with HPIPM, the stage-wise "
+        f"reduction included).",
         "",
         "| mode | horizon | p50 (ms) | p95 (ms) | max (ms) | QP p50 (ms) | iterations p50 / max | re-plans | end of the run |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",

@@ -380,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
     mpc.add_argument("--damping", type=_positive_float, default=None,
                      help="the cost Hessian's damping on the states and torques (default ocp.mpc.DAMPING)")
     mpc.add_argument("--qpsol", default=None,
-                     help="the rti mode's QP solver, a casadi conic (default osqp on the cost Hessian, proxqp on the exact)")
+                     help="the rti mode's QP solver, a casadi conic (default hpipm on the cost Hessian, proxqp on the exact)")
     mpc.add_argument("--no-figures", dest="figures", action="store_false", help="write only the Results")
     mpc.set_defaults(run=_mpc)
 

@@ -30,7 +30,8 @@ Modes (``mode``):
 
   - "cost" (default): the cost's own Hessian, the constraints' curvature dropped, each stage's
     piece made positive semi-definite and the states and torques damped by ``damping`` (a
-    Gauss-Newton-type Hessian, as acados' RTI uses): convex, so OSQP solves it, warm-started.
+    Gauss-Newton-type Hessian, as acados' RTI uses). Its QP goes to HPIPM in the stage-wise form
+    of :mod:`ocp.stagewise` (by default), or to a convex solver of the whole QP (OSQP).
   - "exact": the exact Lagrangian Hessian, indefinite (the stiff contact law), which only
     ProxQP of the wheel's solvers takes, in about half a second.
 
@@ -52,6 +53,7 @@ from ocp import simulate
 from ocp.formulation import joint_bounds, limit_bounds
 from ocp.problem import Problem
 from ocp.result import Result
+from ocp.stagewise import StageQP
 from ocp.transcriptions import Midpoint
 
 MIN_INTERVALS = 10  # the goal is never asked for sooner than this many intervals ahead
@@ -59,15 +61,14 @@ SETTLE = 1.0  # s the runs go on after the task's end, holding the goal
 BOUND_SLACK = math.radians(2.0)  # rad: how far past a joint limit a measured angle may be
 MODES = ("ipopt", "rti")
 #: The RTI's QP solver by Hessian, and each solver's settings (re-plans at N = 200, horizon 40:
-#: 770 variables, 760 rows; BENCHMARKS.md, "Closed loop"). On the exact Hessian ProxQP is the
-#: only one of the wheel's solvers that both converges and lands near Ipopt's re-solve (qrqp
-#: cycles; HiGHS and OSQP need a convex Hessian: ours is indefinite, only its reduced Hessian is
-#: positive). On the cost Hessian OSQP is an order of magnitude faster than ProxQP and qpOASES;
-#: over-relaxation 1.8 and the tolerance 3e-3 roughly halve its time and still stand up after
-#: the push. HPIPM needs explicit stages, x_{k+1} = A x_k + B u_k, which the midpoint rule's rows
-#: are not; eliminating each interval's next state and contact forces gives that form exactly,
-#: but HPIPM (through casadi) did not converge on the re-plans' QPs that way (README, "Closed loop").
-QPSOL = {"exact": "proxqp", "cost": "osqp"}
+#: 770 variables, 760 rows; BENCHMARKS.md, "Closed loop"). On the cost Hessian HPIPM, on the
+#: stage-wise QP (ocp.stagewise), takes a few iterations of a Riccati recursion, linear in the
+#: horizon; OSQP on the whole QP is slower and has a long tail (over-relaxation 1.8 and the
+#: tolerance 3e-3 roughly halve its time). On the exact Hessian ProxQP is the only one of the
+#: wheel's solvers that both converges and lands near Ipopt's re-solve (qrqp cycles; HiGHS,
+#: OSQP and HPIPM need a convex Hessian: the exact one is indefinite, only its reduced Hessian
+#: is positive).
+QPSOL = {"exact": "proxqp", "cost": "hpipm"}
 QPSOL_OPTIONS = {"proxqp": {"proxqp": {"eps_abs": 1e-6, "max_iter": 10000}},
                  "osqp": {"osqp": {"eps_abs": 3e-3, "eps_rel": 3e-3, "alpha": 1.8, "max_iter": 20000, "verbose": False,
                                    "polish": False}}}
@@ -281,6 +282,8 @@ def _rti_settings(qpsol: str | None, hessian: str, damping: float) -> str:
     qpsol = qpsol or QPSOL[hessian]
     if not ca.has_conic(qpsol):
         raise ValueError(f"qpsol {qpsol!r} is not a QP solver of this casadi")
+    if qpsol == "hpipm" and hessian != "cost":
+        raise ValueError("qpsol hpipm takes the cost Hessian only (its Riccati recursion needs positive pieces)")
     return qpsol
 
 
@@ -291,10 +294,9 @@ class _CostCurvature:
 
     Projected piece by piece because the cost's Hessian is indefinite (the hand height's W y^2
     curves with y's own curvature) and a convex QP solver needs it positive; a sum of positive
-    pieces is. A stage whose cost
-    Hessian does not depend on its variables (the torques' and accelerations' squares) is
-    projected once per value of the parameters it reads, and kept as a DM, because moving
-    arrays between casadi and numpy costs more than the projection.
+    pieces is. A stage whose cost Hessian does not depend on its variables (the torques' and
+    accelerations' squares) is projected once per value of the parameters it reads, and kept,
+    because moving arrays between casadi and numpy costs more than the projection.
     """
 
     def __init__(self, nlp, damping: float):
@@ -304,6 +306,7 @@ class _CostCurvature:
         damped = np.concatenate([index[k].ravel() for k in ("q", "v", "u")])
         diagonal = np.zeros(n)
         diagonal[damped] = damping
+        self.diagonal = diagonal
         self.damping = ca.diag(ca.DM(diagonal))
         self.stages, total = [], self.damping.sparsity()
         for stage in nlp.stages:
@@ -330,25 +333,31 @@ class _CostCurvature:
             total = total + pattern
         self.sparsity = total
 
-    def _projected(self, entry, x, p) -> ca.DM:
+    def blocks(self, x, p) -> dict[str, np.ndarray]:
+        """Each stage's projected pieces, (count, nz, nz) in the order of its ``z``, by stage name."""
+        p = np.asarray(p, dtype=float)[:self.n_own]
+        return {entry["stage"].name: self._projected(entry, x, p)[0] for entry in self.stages}
+
+    def _projected(self, entry, x, p) -> tuple[np.ndarray, ca.DM]:
+        """The stage's projected pieces, as blocks and summed into its pattern (cached when constant)."""
+        key = p[entry["reads"]].tobytes() if entry["constant"] else None
+        if key is not None and key in entry["cache"]:
+            return entry["cache"][key]
         stage, nz = entry["stage"], entry["nz"]
         count = stage.count
         blocks = np.array(entry["hessian"](x[stage.index], p, stage.data)).reshape(nz, count, nz).transpose(1, 0, 2)
         w, V = np.linalg.eigh((blocks + blocks.transpose(0, 2, 1)) / 2)
         blocks = (V * np.maximum(w, 0.0)[:, None, :]) @ V.transpose(0, 2, 1)
-        return ca.DM(entry["pattern"], entry["gather"] @ ca.DM(blocks.ravel()))
+        out = blocks, ca.DM(entry["pattern"], entry["gather"] @ ca.DM(blocks.ravel()))
+        if key is not None:
+            entry["cache"] = {key: out}  # one value kept: p rarely changes
+        return out
 
     def __call__(self, x, p) -> ca.DM:
         p = np.asarray(p, dtype=float)[:self.n_own]
         H = self.damping
         for entry in self.stages:
-            if entry["constant"]:
-                key = p[entry["reads"]].tobytes()
-                if key not in entry["cache"]:
-                    entry["cache"] = {key: self._projected(entry, x, p)}  # one value kept: p rarely changes
-                H = H + entry["cache"][key]
-            else:
-                H = H + self._projected(entry, x, p)
+            H = H + self._projected(entry, x, p)[1]
         return ca.DM(self.sparsity, H) if H.sparsity() != self.sparsity else H
 
 
@@ -406,8 +415,11 @@ class RealTimeIteration:
             sparsity, outputs = self.pieces.sparsity, [grad, g, jac]
         self.qp_data = ca.Function("rti_qp_data", [x, p, lam_g], outputs, ["x", "p", "lam_g"],
                                    ["H", "grad", "g", "J"][4 - len(outputs):])
-        self.solver = ca.conic("rti_qp", qpsol, {"h": sparsity, "a": jac.sparsity()},
-                               {"error_on_fail": False, **(options or {})})
+        if qpsol == "hpipm":  # the stage-wise QP (ocp.stagewise)
+            self.solver = StageQP(nlp, self.pieces, jac.sparsity(), options)
+        else:
+            self.solver = ca.conic("rti_qp", qpsol, {"h": sparsity, "a": jac.sparsity()},
+                                   {"error_on_fail": False, **(options or {})})
 
     def step(self, point: dict, p, lbx, ubx, lbg, ubg) -> dict:
         """The SQP step from ``point`` ({"x", "lam_x", "lam_g"}) with the NLP's numbers.
@@ -419,18 +431,24 @@ class RealTimeIteration:
             H, grad, g, J = self.qp_data(x, p, point["lam_g"])
         else:
             grad, g, J = self.qp_data(x, p, point["lam_g"])
-            H = self.pieces(x, p)
         g = np.array(g).ravel()
         t0 = time.perf_counter()
-        sol = self.solver(h=H, g=grad, a=J, lba=lbg - g, uba=ubg - g, lbx=lbx - x, ubx=ubx - x,
-                          x0=np.zeros(self.nx), lam_x0=point["lam_x"], lam_a0=point["lam_g"])
+        if self.qpsol == "hpipm":
+            sol = self.solver.solve(x, p, grad, g, J, lbg, ubg, lbx - x, ubx - x)
+            success, status = sol["success"], sol["status"]
+        else:
+            if self.hessian == "cost":
+                H = self.pieces(x, p)
+            sol = self.solver(h=H, g=grad, a=J, lba=lbg - g, uba=ubg - g, lbx=lbx - x, ubx=ubx - x,
+                              x0=np.zeros(self.nx), lam_x0=point["lam_x"], lam_a0=point["lam_g"])
+            stats = self.solver.stats()
+            success, status = bool(stats.get("success", False)), str(stats.get("return_status", "unknown"))
+            sol = {"x": sol["x"], "lam_x": sol["lam_x"], "lam_g": sol["lam_a"]}
         qp_time = time.perf_counter() - t0
-        stats = self.solver.stats()
         d = np.array(sol["x"]).ravel()
-        success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(d)))
-        return {"success": success, "status": str(stats.get("return_status", "unknown")), "step": d, "qp_time": qp_time,
-                "iterate": {"x": x + d, "lam_x": np.array(sol["lam_x"]).ravel(),
-                            "lam_g": np.array(sol["lam_a"]).ravel()}}
+        success = success and bool(np.all(np.isfinite(d)))
+        return {"success": success, "status": status, "step": d, "qp_time": qp_time,
+                "iterate": {"x": x + d, "lam_x": np.array(sol["lam_x"]).ravel(), "lam_g": np.array(sol["lam_g"]).ravel()}}
 
 
 class OpenLoop:

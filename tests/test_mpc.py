@@ -121,19 +121,20 @@ def test_the_cli_names_a_bad_push_before_any_work(push, message, tmp_path, capsy
     assert not (tmp_path / "out").exists()  # nothing was written
 
 
-# The cost Hessian's OSQP, tightened: this checks the QP's numbers, not the solver's speed.
-TIGHT = {"cost": {"osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 200000, "verbose": False, "polish": True}},
-         "exact": None}
+# OSQP tightened: this checks the QP's numbers, not the solver's speed.
+TIGHT_OSQP = {"osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 200000, "verbose": False, "polish": True}}
 
 
 @pytest.mark.solve
-@pytest.mark.parametrize("hessian", mpc.HESSIANS)
-def test_an_rti_step_from_a_converged_re_plan_does_not_move(plan, models, hessian):
+@pytest.mark.parametrize("hessian, qpsol, options", [("cost", "hpipm", None), ("cost", "osqp", TIGHT_OSQP),
+                                                     ("exact", "proxqp", None)])
+def test_an_rti_step_from_a_converged_re_plan_does_not_move(plan, models, hessian, qpsol, options):
     """The RTI's QP at an Ipopt re-plan's own primal-dual solution, with the numbers the RTI
-    computes for that re-plan, has a zero step whichever its Hessian: its p, bounds, Jacobian
-    and gradient are the ones Ipopt solved (a wrong bound, clock or multiplier sign would move it)."""
-    replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti", hessian=hessian,
-                              qpsol_options=TIGHT[hessian])
+    computes for that re-plan, has a zero step whichever its Hessian and solver: its p, bounds,
+    Jacobian and gradient are the ones Ipopt solved (a wrong bound, clock or multiplier sign, or a
+    wrong stage-wise reduction, would move it)."""
+    replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti", hessian=hessian, qpsol=qpsol,
+                              qpsol_options=options)
     k = 5
     q, v = np.clip(plan.q[k], replanner.lower, replanner.upper), plan.v[k]
     aim = replanner.targets(k)
@@ -161,7 +162,7 @@ def test_the_rti_closed_loop_tracks_the_plan_and_recovers_from_a_small_push(plan
     assert _deviation(plan, calm) < np.radians(3.0)
     report = calm.validation["mpc"]
     periods = report["periods"]
-    assert report["mode"] == "rti" and report["hessian"] == "cost" and report["qpsol"] == "osqp"
+    assert report["mode"] == "rti" and report["hessian"] == "cost" and report["qpsol"] == "hpipm"
     assert report["damping"] == mpc.DAMPING and len(periods) == 30
     # one Ipopt solve to start from, then one SQP step (one QP) per period
     assert periods[0]["solver"] == "ipopt" and all(p["solver"] == "rti" and p["iterations"] == 1 for p in periods[1:])
@@ -183,6 +184,8 @@ def test_bad_modes_and_qp_solvers_are_named(plan, models):
         mpc.Replanner(plan, models["pinocchio"], mode="rti", hessian="gn")
     with pytest.raises(ValueError, match="damping must be a positive number, got nan"):
         mpc.Replanner(plan, models["pinocchio"], mode="rti", damping=float("nan"))
+    with pytest.raises(ValueError, match="qpsol hpipm takes the cost Hessian only"):
+        mpc.Replanner(plan, models["pinocchio"], mode="rti", hessian="exact", qpsol="hpipm")
 
 
 def test_the_cli_names_a_bad_qp_solver_before_any_work(tmp_path, capsys):
@@ -214,3 +217,42 @@ def test_the_rti_cost_hessian_is_the_costs_made_convex_piece_by_piece(models):
     expected = np.zeros(nlp.block.nx)
     expected[np.concatenate([index[k].ravel() for k in ("q", "v", "u")])] = 0.5  # not the contact forces
     assert np.allclose(damped - convex, np.diag(expected), rtol=0, atol=1e-12)
+
+
+DQ, DV = 1e-3, 1e-2  # rad, rad/s: the measured start's offset from the re-plan's
+
+
+@pytest.mark.solve
+def test_hpipms_stage_wise_step_is_the_full_qps(plan, models):
+    """From a re-plan's solution with the measured start moved (DQ, DV), HPIPM's step
+    on the stage-wise QP is the step of the full QP with the same cost Hessian, solved tightly by
+    ProxQP: eliminating the next states and contact forces changes the QP's form only. (HPIPM in
+    its robust mode: its default speed_abs stops at about 2e-3 of the step, enough for the RTI.)"""
+    replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti",
+                              qpsol_options={"mode": "robust", "iter_max": 100})
+    k = 5
+    q, v = np.clip(plan.q[k], replanner.lower, replanner.upper), plan.v[k]
+    aim = replanner.targets(k)
+    aim["clock"] = (k / replanner.N, replanner.horizon / replanner.N)
+    aim["q_lower"], aim["q_upper"] = replanner.lower, replanner.upper
+    solved = replanner.problem.solve(start=q, start_velocity=v, goal=aim["goal"], goal_velocity=aim["goal_velocity"],
+                                     goal_node=aim["goal_node"], clock=aim["clock"],
+                                     initial_guess=mpc._along(plan, k, replanner.horizon), pseudo_static=False,
+                                     fidelity=False)
+    assert solved.success, solved.summary()
+    moved = np.clip(q + DQ, replanner.lower, replanner.upper)
+    numbers = replanner.numbers(moved, v + DV, aim)
+    x, rti = solved.iterate["x"], replanner.rti
+    grad, g, J = rti.qp_data(x, numbers["p"], solved.iterate["lam_g"])
+    g = np.array(g).ravel()
+    lbx, ubx = numbers["lbx"] - x, numbers["ubx"] - x
+    step = rti.solver.solve(x, numbers["p"], grad, g, J, numbers["lbg"], numbers["ubg"], lbx, ubx)
+    assert step["success"], step["status"]
+    H = rti.pieces(x, numbers["p"])
+    full = ca.conic("full", "proxqp", {"h": H.sparsity(), "a": J.sparsity()},
+                    {"proxqp": {"eps_abs": 1e-9, "max_iter": 100000}})
+    reference = np.array(full(h=H, g=grad, a=J, lba=numbers["lbg"] - g, uba=numbers["ubg"] - g, lbx=lbx,
+                              ubx=ubx)["x"]).ravel()
+    u = replanner.problem.nlp(False).layout.unpack(np.arange(len(x)))["u"].ravel()
+    assert np.abs(reference[u]).max() > 1.0  # a real step, N m
+    assert np.abs(step["x"] - reference).max() < 1e-3 * np.abs(reference).max()

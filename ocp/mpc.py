@@ -25,8 +25,9 @@ Modes (``mode``):
   from the shifted previous point: the NLP's own compiled gradient and constraint Jacobian
   (``BlockNLP``'s Functions, the ones Ipopt gets) at that point, one QP in the step solved by
   ``ca.conic`` (``qpsol``), the full step taken and the QP's multipliers kept as the next
-  point's. A QP that fails is recorded with its status and ends the run (its torques are never
-  applied). Its Hessian (``hessian``, see :class:`RealTimeIteration`):
+  point's (HPIPM's stage-wise QP leaves out those of the rows it eliminates, which the cost
+  Hessian does not read). A QP that fails is recorded with its status and ends the run (its
+  torques are never applied). Its Hessian (``hessian``, see :class:`RealTimeIteration`):
 
   - "cost" (default): the cost's own Hessian, the constraints' curvature dropped, each stage's
     piece made positive semi-definite and the states and torques damped by ``damping`` (a
@@ -310,9 +311,9 @@ class _CostCurvature:
         self.damping = ca.diag(ca.DM(diagonal))
         self.stages, total = [], self.damping.sparsity()
         for stage in nlp.stages:
-            hessian = ca.hessian(stage.c, stage.z)[0]
             if not ca.depends_on(stage.c, stage.z):
                 continue
+            hessian = ca.hessian(stage.c, stage.z)[0]
             nz = stage.z.numel()
             rows = np.repeat(stage.index.T[:, :, None], nz, axis=2).ravel()  # entry (k, i, j) of the pieces
             cols = np.repeat(stage.index.T[:, None, :], nz, axis=1).ravel()
@@ -411,12 +412,12 @@ class RealTimeIteration:
             hess = hess + ca.triu(hess, False).T  # the full symmetric Hessian of the upper triangle
             sparsity, outputs = hess.sparsity(), [hess, grad, g, jac]
         else:
-            self.pieces = _CostCurvature(nlp, damping)
-            sparsity, outputs = self.pieces.sparsity, [grad, g, jac]
+            self.curvature = _CostCurvature(nlp, damping)
+            sparsity, outputs = self.curvature.sparsity, [grad, g, jac]
         self.qp_data = ca.Function("rti_qp_data", [x, p, lam_g], outputs, ["x", "p", "lam_g"],
                                    ["H", "grad", "g", "J"][4 - len(outputs):])
         if qpsol == "hpipm":  # the stage-wise QP (ocp.stagewise)
-            self.solver = StageQP(nlp, self.pieces, jac.sparsity(), options)
+            self.solver = StageQP(nlp, self.curvature, jac.sparsity(), options)
         else:
             self.solver = ca.conic("rti_qp", qpsol, {"h": sparsity, "a": jac.sparsity()},
                                    {"error_on_fail": False, **(options or {})})
@@ -438,7 +439,7 @@ class RealTimeIteration:
             success, status = sol["success"], sol["status"]
         else:
             if self.hessian == "cost":
-                H = self.pieces(x, p)
+                H = self.curvature(x, p)
             sol = self.solver(h=H, g=grad, a=J, lba=lbg - g, uba=ubg - g, lbx=lbx - x, ubx=ubx - x,
                               x0=np.zeros(self.nx), lam_x0=point["lam_x"], lam_a0=point["lam_g"])
             stats = self.solver.stats()

@@ -248,7 +248,7 @@ def test_hpipms_stage_wise_step_is_the_full_qps(plan, models):
     lbx, ubx = numbers["lbx"] - x, numbers["ubx"] - x
     step = rti.solver.solve(x, numbers["p"], grad, g, J, numbers["lbg"], numbers["ubg"], lbx, ubx)
     assert step["success"], step["status"]
-    H = rti.pieces(x, numbers["p"])
+    H = rti.curvature(x, numbers["p"])
     full = ca.conic("full", "proxqp", {"h": H.sparsity(), "a": J.sparsity()},
                     {"proxqp": {"eps_abs": 1e-9, "max_iter": 100000}})
     reference = np.array(full(h=H, g=grad, a=J, lba=numbers["lbg"] - g, uba=numbers["ubg"] - g, lbx=lbx,

@@ -35,6 +35,16 @@ SOLVER_OPTIONS = {"mode": "speed_abs", "iter_max": 60}
 INFINITY = 1e4
 
 
+def _places(index: np.ndarray, wanted: np.ndarray, name: str) -> np.ndarray:
+    """Where each of ``wanted``'s variables (count, m) sits in the stage's z (``index``: (nz, count)),
+    the same in every piece."""
+    places = np.array([[int(np.flatnonzero(index[:, k] == v)[0]) if np.any(index[:, k] == v) else -1 for v in row]
+                       for k, row in enumerate(wanted)])
+    if np.any(places < 0) or np.any(places != places[:1]):
+        raise ValueError(f"the {name} stage's variables are not the ones HPIPM's stage-wise QP expects")
+    return places[0]
+
+
 class StageQP:
     """HPIPM on the RTI's QP of a midpoint-rule NLP with the cost Hessian (see the module).
 
@@ -50,8 +60,6 @@ class StageQP:
     options
         HPIPM's own options (``SOLVER_OPTIONS`` by default).
     """
-
-    name = "hpipm"
 
     def __init__(self, nlp, curvature, jac: ca.Sparsity, options: dict | None = None):
         names = [s.name for s in nlp.stages]
@@ -99,10 +107,9 @@ class StageQP:
         self.jac_at = (k, r % ng, local[k, c])
         if np.any(self.jac_at[2] < 0):
             raise ValueError("an interval's row reads a variable outside its interval")
-        # The cost Hessian's pieces: the interval's z = [q0, q1, v0, v1, u, f] in W's order, the node's on x_k.
-        nq = nu
-        zq0, zq1, zv0, zv1 = (np.arange(nq) + i * nq for i in range(4))
-        self.z_of_w = np.concatenate([zq0, zv0, 4 * nq + np.arange(nu), zq1, zv1, 5 * nq + np.arange(F.shape[1])])
+        # The cost Hessian's pieces come in each stage's own order (its z): W's and x_k's places in it.
+        self.z_of_w = _places(interval.index, W, "interval")
+        self.z_of_x = _places(node.index, X, "node")
         self.ng_interval, self.nW = ng, W.shape[1]
 
         # HPIPM's variables y = [u_0 x_1 u_1 ... x_N] and rows [gap_0 con_0 gap_1 con_1 ...].
@@ -167,7 +174,8 @@ class StageQP:
         Q = Lt @ Hw @ L
         q = (Lt @ (Hw @ l[:, :, None]))[:, :, 0] + grad[Y]
         q += (T[:, nx:, :].transpose(0, 2, 1) @ grad[F][:, :, None])[:, :, 0]
-        nodes = pieces["node"] if "node" in pieces else np.zeros((N + 1, nx, nx))
+        nodes = pieces["node"][:, self.z_of_x[:, None], self.z_of_x[None, :]] if "node" in pieces else \
+            np.zeros((N + 1, nx, nx))
         diagonal = self.curvature.diagonal
         Q[:, :nx, :nx] += nodes[:-1]
         Q[:, np.arange(nY), np.arange(nY)] += diagonal[Y]

@@ -25,9 +25,8 @@ Modes (``mode``):
   from the shifted previous point: the NLP's own compiled gradient and constraint Jacobian
   (``BlockNLP``'s Functions, the ones Ipopt gets) at that point, one QP in the step solved by
   ``ca.conic`` (``qpsol``), the full step taken and the QP's multipliers kept as the next
-  point's (HPIPM's stage-wise QP leaves out those of the rows it eliminates, which the cost
-  Hessian does not read). A QP that fails is recorded with its status and ends the run (its
-  torques are never applied). Its Hessian (``hessian``, see :class:`RealTimeIteration`):
+  point's. A QP that fails is recorded with its status and ends the run (its torques are never
+  applied). Its Hessian (``hessian``, see :class:`RealTimeIteration`):
 
   - "cost" (default): the cost's own Hessian, the constraints' curvature dropped, each stage's
     piece made positive semi-definite and the states and torques damped by ``damping`` (a

@@ -16,9 +16,9 @@ stay on x_k. On the QP's feasible set nothing changes: the same step. The start 
 so it is folded into the first stage rather than given to HPIPM as a box of zero width.
 
 Only for the cost Hessian (:class:`ocp.mpc._CostCurvature`): its pieces are positive, which the
-Riccati recursion needs, and it does not read the constraints' multipliers, so the eliminated
-rows' are not recovered (the iterate keeps zeros there; HPIPM's own for the inequality rows and
-the bounds).
+Riccati recursion needs. The multipliers of the rows kept and of the bounds are HPIPM's; those
+of the eliminated rows (and of the fixed start) follow from stationarity in Z_k, interval by
+interval backwards, so the step comes with a full primal-dual point.
 """
 
 from __future__ import annotations
@@ -220,6 +220,26 @@ class StageQP:
         d[F] = (T[:, nx:, :] @ d[Y][:, :, None])[:, :, 0] + t[:, nx:]
         lam_x[Y[keep]], lam_x[XN] = lam_y[yY[keep]], lam_y[self.y_of_xN]
         lam_g[self.I] = lam_a[self.row_con]
+        self._eliminated_multipliers(d, grad, Hw, nodes, JW, S, lam_x, lam_g)
         success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(d)))
         return {"success": success, "status": str(stats.get("return_status", "unknown")), "x": d,
                 "lam_x": lam_x, "lam_g": lam_g}
+
+    def _eliminated_multipliers(self, d, grad, Hw, nodes, JW, S, lam_x, lam_g) -> None:
+        """The eliminated rows' multipliers (and the fixed start's), from stationarity of the full
+        QP, H d + grad + J' lam_g + lam_x = 0, in Z_k = (x_{k+1}, f_k): backwards over the
+        intervals, because x_{k+1} is also the next interval's first state. Filled in place."""
+        N, nx, W = self.N, self.nx, np.hstack([self.Y, self.Z])
+        r = grad + self.curvature.diagonal * d + lam_x
+        np.add.at(r, W, (Hw @ d[W][:, :, None])[:, :, 0])
+        np.add.at(r, self.X, (nodes @ d[self.X][:, :, None])[:, :, 0])
+        known = lam_g[np.arange(N)[:, None] * self.ng_interval + np.arange(self.ng_interval)[None, :]]  # E rows 0
+        np.add.at(r, W, (JW.transpose(0, 2, 1) @ known[:, :, None])[:, :, 0])
+        JE_x = JW[:, self.equal, :nx]  # the equality rows' columns at the interval's first state
+        after = np.zeros(self.Z.shape[1])
+        for k in range(N - 1, -1, -1):
+            lam = np.linalg.solve(S[k].T, -(r[self.Z[k]] + after))
+            lam_g[self.E[k]] = lam
+            after = np.zeros(self.Z.shape[1])
+            after[:nx] = JE_x[k].T @ lam
+        lam_x[self.X[0]] = -(r[self.X[0]] + after[:nx])  # (HPIPM has no x_0: its lam_x was 0 in r)

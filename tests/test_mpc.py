@@ -256,3 +256,8 @@ def test_hpipms_stage_wise_step_is_the_full_qps(plan, models):
     u = replanner.problem.nlp(False).layout.unpack(np.arange(len(x)))["u"].ravel()
     assert np.abs(reference[u]).max() > 1.0  # a real step, N m
     assert np.abs(step["x"] - reference).max() < 1e-3 * np.abs(reference).max()
+    # its multipliers, the eliminated rows' recovered, make the full QP's stationarity hold
+    Hn, Jn = np.array(ca.DM(H)), np.array(ca.DM(J))
+    residual = Hn @ step["x"] + np.array(grad).ravel() + Jn.T @ step["lam_g"] + step["lam_x"]
+    scale = np.abs(Jn.T @ step["lam_g"]).max()
+    assert np.abs(step["lam_g"][rti.solver.E]).max() > 1.0 and np.abs(residual).max() < 1e-4 * scale

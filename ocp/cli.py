@@ -234,10 +234,13 @@ def _mpc(args: argparse.Namespace) -> int:
         raise ValueError(f"--horizon {args.horizon} is longer than the task's {task.N} intervals")
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise ValueError(f"--settle must be a non-negative number of seconds, got {args.settle}")
-    import casadi
+    if args.mode == "rti":
+        from ocp import mpc
 
-    if args.mode == "rti" and args.qpsol is not None and not casadi.has_conic(args.qpsol):
-        raise ValueError(f"--qpsol {args.qpsol!r} is not a QP solver of this casadi")
+        try:
+            mpc.rti_qpsol(args.qpsol, args.hessian, args.damping or mpc.DAMPING)
+        except ValueError as e:
+            raise ValueError(f"--{e}") from None
     if push is not None and push.start >= task.T + args.settle:
         raise ValueError(f"--push starts at {push.start:g} s, after the run ends ({task.T + args.settle:g} s)")
     out = args.out

@@ -143,7 +143,7 @@ class Replanner:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         if mode == "rti":  # named before anything is built
-            _rti_settings(qpsol, hessian, damping)
+            rti_qpsol(qpsol, hessian, damping)
         self.mode = mode
         task = plan.definition
         if task is None or task.grid is not None:
@@ -273,8 +273,8 @@ class Replanner:
                 "failed": sum(not r["success"] for r in self.records)}
 
 
-def _rti_settings(qpsol: str | None, hessian: str, damping: float) -> str:
-    """The RTI's QP solver for these settings; errors that name a bad one."""
+def rti_qpsol(qpsol: str | None, hessian: str, damping: float) -> str:
+    """The RTI's QP solver for these settings; errors that start with the setting they name."""
     if hessian not in HESSIANS:
         raise ValueError(f"hessian must be one of {', '.join(HESSIANS)}, got {hessian!r}")
     if hessian == "cost" and not (isinstance(damping, (int, float)) and math.isfinite(damping) and damping > 0):
@@ -397,7 +397,7 @@ class RealTimeIteration:
 
     def __init__(self, nlp, qpsol: str | None = None, options: dict | None = None, hessian: str = "cost",
                  damping: float = DAMPING):
-        qpsol = _rti_settings(qpsol, hessian, damping)
+        qpsol = rti_qpsol(qpsol, hessian, damping)
         options = QPSOL_OPTIONS.get(qpsol, {}) if options is None else options
         block = nlp.block
         fns = block.options

@@ -273,21 +273,24 @@ class Problem:
             dynamics here (D): on long grids the pseudo-static phase from the linear guess
             diverges (N = 2000); the coarse phases lead the Result's phases. "auto" (default):
             N // 10 on a uniform grid of more than :data:`COARSE_ABOVE` intervals started from the
-            linear guess (no initial_guess, task, moving ends, iterate, clock, budgets, refine or
-            warm_start), else none; None: none.
+            linear guess (no initial_guess, task, moving ends, iterate, clock, budgets or warm_start,
+            which a coarse start refuses, and no refine), else none; None: none.
         """
+        # A coarse start begins from the linear guess of the task's own values, so it takes none of these.
+        given = [name for name, value in (("initial_guess", initial_guess), ("task", task),
+                                          ("start_velocity", start_velocity), ("goal_velocity", goal_velocity),
+                                          ("goal_node", goal_node), ("iterate", iterate), ("clock", clock))
+                 if value is not None] + (["warm_start"] if warm_start else []) + (["budgets"] if self.budgets else [])
         if coarse == "auto":
-            plain = (initial_guess is None and task is None and refine is None and not self.budgets and not warm_start
-                     and all(v is None for v in (start_velocity, goal_velocity, goal_node, iterate, clock)))
-            coarse = self.task.N // 10 if plain and self.task.grid is None and self.task.N > COARSE_ABOVE else None
+            long = self.task.grid is None and self.task.N > COARSE_ABOVE
+            coarse = self.task.N // 10 if long and not given and refine is None else None
         if coarse is not None:
-            if warm_start:
-                raise ValueError("coarse does not take warm_start (its fine solve starts from the coarse primal only)")
+            if given:
+                raise ValueError(f"coarse starts from the linear guess of the task's own values: it takes none of "
+                                 f"{', '.join(given)}")
             return self._from_coarse(coarse, weights=weights, contact=contact, foot=foot, start=start, goal=goal,
-                                     T=T, q_lower=q_lower, q_upper=q_upper, initial_guess=initial_guess,
-                                     pseudo_static=pseudo_static, task=task, fidelity=fidelity, refine=refine,
-                                     max_intervals=max_intervals, budget=budget, moving=(start_velocity, goal_velocity,
-                                                                                         goal_node, iterate, clock))
+                                     T=T, q_lower=q_lower, q_upper=q_upper, pseudo_static=pseudo_static,
+                                     fidelity=fidelity, refine=refine, max_intervals=max_intervals)
         moving = {k: v for k, v in (("start_velocity", start_velocity), ("goal_velocity", goal_velocity),
                                     ("goal_node", goal_node)) if v is not None}
         if refine is not None and (moving or iterate is not None):
@@ -393,31 +396,24 @@ class Problem:
         result.iterate = {"x": x, "lam_x": np.array(sol["lam_x"]).ravel(), "lam_g": np.array(sol["lam_g"]).ravel()}
         return result
 
-    def _from_coarse(self, coarse, *, initial_guess, pseudo_static, task, moving, **values) -> Result:
+    def _from_coarse(self, coarse, *, pseudo_static, **values) -> Result:
         """``solve(coarse=...)``: the task on ``coarse`` uniform intervals, then this grid from it."""
         from ocp.refine import resampled
 
         if isinstance(coarse, bool) or not isinstance(coarse, (int, np.integer)) or not 0 < coarse < self.task.N:
             raise ValueError(f"coarse must be a number of intervals between 1 and N - 1 = {self.task.N - 1}, "
                              f"got {coarse!r}")
-        if initial_guess is not None or task is not None or any(v is not None for v in moving):
-            raise ValueError("coarse starts from the linear guess of the task's own values: it takes none of "
-                             "initial_guess, task, start_velocity, goal_velocity, goal_node, iterate, clock")
-        if self.budgets:
-            raise ValueError("coarse does not take budgets")
         rough = Problem(self.task.with_options(N=int(coarse), grid=None), model=self.model, transcription=self.scheme,
                         contacts=self.contacts, inactive=self.inactive, compiled=self.compiled,
                         parallel=self.parallel, ipopt=self.ipopt, verbose=self.verbose)
         first = rough.solve(pseudo_static=pseudo_static, fidelity=False,
-                            **{k: v for k, v in values.items() if k not in ("fidelity", "refine", "max_intervals",
-                                                                            "budget")})
+                            **{k: v for k, v in values.items() if k not in ("fidelity", "refine", "max_intervals")})
         if not first.success:
             return first  # a failed coarse solve is the answer, never a start
         fine_task = self.with_values(*(values[k] for k in ("weights", "contact", "foot", "start", "goal", "T",
                                                             "q_lower", "q_upper")))
         result = self.solve(initial_guess=resampled(first, fine_task), pseudo_static=False, task=fine_task,
-                            fidelity=values["fidelity"], refine=values["refine"],
-                            max_intervals=values["max_intervals"], budget=values["budget"])
+                            fidelity=values["fidelity"], refine=values["refine"], max_intervals=values["max_intervals"])
         coarse_phases = [replace(ph, name=f"coarse_{ph.name}") for ph in first.phases]
         result.phases[:0] = coarse_phases
         result.options["coarse"] = int(coarse)

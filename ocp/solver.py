@@ -28,7 +28,7 @@ def solve(
     fidelity: bool = True,
     refine: float | None = None,
     max_intervals: int = 1000,
-    coarse: int | None = None,
+    coarse: int | str | None = "auto",
     **task_changes,
 ) -> Result:
     """Solve ``task`` (a benchmark name or a :class:`~ocp.tasks.Task`) and return a Result.

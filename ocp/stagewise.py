@@ -81,7 +81,7 @@ class StageQP:
         self.X, self.F = X, F
         self.Y = np.hstack([X[:-1], index["u"]])  # (N, nY)
         self.Z = np.hstack([X[1:], F])  # (N, nZ)
-        W = np.hstack([self.Y, self.Z])  # (N, nW): the interval's variables, Y first
+        self.W = W = np.hstack([self.Y, self.Z])  # (N, nW): the interval's variables, Y first
 
         ng = interval.g.numel()
         equal = interval.lbg == interval.ubg
@@ -229,7 +229,7 @@ class StageQP:
         """The eliminated rows' multipliers (and the fixed start's), from stationarity of the full
         QP, H d + grad + J' lam_g + lam_x = 0, in Z_k = (x_{k+1}, f_k): backwards over the
         intervals, because x_{k+1} is also the next interval's first state. Filled in place."""
-        N, nx, W = self.N, self.nx, np.hstack([self.Y, self.Z])
+        N, nx, W = self.N, self.nx, self.W
         r = grad + self.curvature.diagonal * d + lam_x
         np.add.at(r, W, (Hw @ d[W][:, :, None])[:, :, 0])
         np.add.at(r, self.X, (nodes @ d[self.X][:, :, None])[:, :, 0])

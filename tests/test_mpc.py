@@ -121,6 +121,20 @@ def test_the_cli_names_a_bad_push_before_any_work(push, message, tmp_path, capsy
     assert not (tmp_path / "out").exists()  # nothing was written
 
 
+def _re_plan(plan, replanner, k: int):
+    """The re-plan at period k from the plan's own state, solved by Ipopt: (q, v, aim, Result)."""
+    q, v = np.clip(plan.q[k], replanner.lower, replanner.upper), plan.v[k]
+    aim = replanner.targets(k)
+    aim["clock"] = (k / replanner.N, replanner.horizon / replanner.N)
+    aim["q_lower"], aim["q_upper"] = replanner.lower, replanner.upper
+    solved = replanner.problem.solve(start=q, start_velocity=v, goal=aim["goal"], goal_velocity=aim["goal_velocity"],
+                                     goal_node=aim["goal_node"], clock=aim["clock"],
+                                     initial_guess=mpc._along(plan, k, replanner.horizon), pseudo_static=False,
+                                     fidelity=False)
+    assert solved.success, solved.summary()
+    return q, v, aim, solved
+
+
 # OSQP tightened: this checks the QP's numbers, not the solver's speed.
 TIGHT_OSQP = {"osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 200000, "verbose": False, "polish": True}}
 
@@ -135,16 +149,7 @@ def test_an_rti_step_from_a_converged_re_plan_does_not_move(plan, models, hessia
     wrong stage-wise reduction, would move it)."""
     replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti", hessian=hessian, qpsol=qpsol,
                               qpsol_options=options)
-    k = 5
-    q, v = np.clip(plan.q[k], replanner.lower, replanner.upper), plan.v[k]
-    aim = replanner.targets(k)
-    aim["clock"] = (k / replanner.N, replanner.horizon / replanner.N)
-    aim["q_lower"], aim["q_upper"] = replanner.lower, replanner.upper
-    solved = replanner.problem.solve(start=q, start_velocity=v, goal=aim["goal"], goal_velocity=aim["goal_velocity"],
-                                     goal_node=aim["goal_node"], clock=aim["clock"],
-                                     initial_guess=mpc._along(plan, k, replanner.horizon), pseudo_static=False,
-                                     fidelity=False)
-    assert solved.success, solved.summary()
+    q, v, aim, solved = _re_plan(plan, replanner, k=5)
     step = replanner.rti.step(solved.iterate, **replanner.numbers(q, v, aim))
     assert step["success"], step["status"]
     u = replanner.problem.nlp(False).layout.unpack(step["step"])["u"]
@@ -188,10 +193,12 @@ def test_bad_modes_and_qp_solvers_are_named(plan, models):
         mpc.Replanner(plan, models["pinocchio"], mode="rti", hessian="exact", qpsol="hpipm")
 
 
-def test_the_cli_names_a_bad_qp_solver_before_any_work(tmp_path, capsys):
-    assert main(["mpc", "supine_to_standing", "--mode", "rti", "--qpsol", "nope", "--out", str(tmp_path / "o")]) \
-        == BAD_INPUT
-    assert "--qpsol 'nope' is not a QP solver" in capsys.readouterr().err
+@pytest.mark.parametrize("args, message", [(["--qpsol", "nope"], "--qpsol 'nope' is not a QP solver"),
+                                           (["--hessian", "exact", "--qpsol", "hpipm"],
+                                            "--qpsol hpipm takes the cost Hessian only")])
+def test_the_cli_names_a_bad_qp_solver_before_any_work(tmp_path, capsys, args, message):
+    assert main(["mpc", "supine_to_standing", "--mode", "rti", *args, "--out", str(tmp_path / "o")]) == BAD_INPUT
+    assert message in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 
@@ -230,16 +237,7 @@ def test_hpipms_stage_wise_step_is_the_full_qps(plan, models):
     its robust mode: its default speed_abs stops at about 2e-3 of the step, enough for the RTI.)"""
     replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti",
                               qpsol_options={"mode": "robust", "iter_max": 100})
-    k = 5
-    q, v = np.clip(plan.q[k], replanner.lower, replanner.upper), plan.v[k]
-    aim = replanner.targets(k)
-    aim["clock"] = (k / replanner.N, replanner.horizon / replanner.N)
-    aim["q_lower"], aim["q_upper"] = replanner.lower, replanner.upper
-    solved = replanner.problem.solve(start=q, start_velocity=v, goal=aim["goal"], goal_velocity=aim["goal_velocity"],
-                                     goal_node=aim["goal_node"], clock=aim["clock"],
-                                     initial_guess=mpc._along(plan, k, replanner.horizon), pseudo_static=False,
-                                     fidelity=False)
-    assert solved.success, solved.summary()
+    q, v, aim, solved = _re_plan(plan, replanner, k=5)
     moved = np.clip(q + DQ, replanner.lower, replanner.upper)
     numbers = replanner.numbers(moved, v + DV, aim)
     x, rti = solved.iterate["x"], replanner.rti

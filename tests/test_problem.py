@@ -114,8 +114,10 @@ def test_a_coarse_start_solves_the_task(models):
     for bad in (0, 40, 2.5, True):
         with pytest.raises(ValueError, match="coarse must be a number of intervals between 1 and N - 1 = 39"):
             problem.solve(coarse=bad)
-    with pytest.raises(ValueError, match="coarse starts from the linear guess"):
+    with pytest.raises(ValueError, match="coarse starts from the linear guess.*none of initial_guess$"):
         problem.solve(coarse=10, initial_guess=plain)
+    with pytest.raises(ValueError, match="none of start_velocity, warm_start$"):
+        problem.solve(coarse=10, start_velocity=np.zeros(5), warm_start=True)
 
 
 @pytest.mark.solve

@@ -85,7 +85,8 @@ def resolve_times(closed):
     ax.set_yscale("log")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    how = "Ipopt" if mpc.get("mode", "ipopt") == "ipopt" else f"RTI, one SQP step with {mpc.get('qpsol')}"
+    how = ("Ipopt" if mpc.get("mode", "ipopt") == "ipopt" else
+           f"RTI, one SQP step, {mpc.get('hessian', 'exact')} Hessian, {mpc.get('qpsol')}")
     ax.set_title(f"{closed.task}: re-plan per period ({how}, horizon {mpc['horizon']} intervals): "
                  f"p50 {1000 * mpc['p50']:.0f}, p95 {1000 * mpc['p95']:.0f}, max {1000 * mpc['max']:.0f} ms",
                  fontsize=10)

@@ -127,7 +127,7 @@ def main() -> int:
         print(speed[-1], flush=True)
         b, nb = per_iteration(ours), per_iteration(naive_runs)
         breakdown.append(f"| {name} | ours | " + " | ".join(f"{b[k]:.2f}" for k in (*FUNCTIONS, "rest", "total")) + " |")
-        breakdown.append(f"| | naive | " + " | ".join(f"{nb[k]:.2f}" for k in (*FUNCTIONS, "rest", "total")) + " |")
+        breakdown.append("| | naive | " + " | ".join(f"{nb[k]:.2f}" for k in (*FUNCTIONS, "rest", "total")) + " |")
         print(breakdown[-2], breakdown[-1], sep="\n", flush=True)
 
     growth = []

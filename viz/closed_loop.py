@@ -87,7 +87,7 @@ def resolve_times(closed):
     ax.legend(fontsize=8)
     how = ("Ipopt" if mpc.get("mode", "ipopt") == "ipopt" else
            f"RTI, one SQP step, {mpc.get('hessian', 'exact')} Hessian, {mpc.get('qpsol')}")
-    ax.set_title(f"{closed.task}: re-plan per period ({how}, horizon {mpc['horizon']} intervals): "
+    ax.set_title(f"{closed.task}: re-plan per period ({how}, horizon {mpc['horizon']} intervals)\n"
                  f"p50 {1000 * mpc['p50']:.0f}, p95 {1000 * mpc['p95']:.0f}, max {1000 * mpc['max']:.0f} ms",
                  fontsize=10)
     fig.tight_layout()

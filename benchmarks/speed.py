@@ -1,21 +1,26 @@
 """How fast one solve is, where an iteration's time goes, and how it grows with N.
 
-Three tables (Pinocchio backend, PS+D, augmented, minimal):
+Four tables (Pinocchio backend, PS+D, augmented, minimal):
 
 1. Each task at N = 100: the Ipopt time (median of --repeats in one process), the whole process
    (a fresh ``python`` that imports, loads the cached compiled derivatives, builds and solves;
    median of --repeats), and the same for the *naive CasADi build*: the same NLP written as one
    inlined SX graph handed to ``nlpsol("ipopt")`` with casadi's own automatic derivatives, no
    generated code and no block structure (what the thesis's formulation gives when typed
-   straight into casadi), run once per task (--naive-repeats).
+   straight into casadi), run once per task (--naive-repeats); beside it, the floor of any whole
+   process (a fresh ``python -c "import ocp"``).
 2. Per Ipopt iteration: milliseconds in each function evaluation (casadi's ``t_wall_nlp_*``) and
-   in the rest (MUMPS and Ipopt's own work), from the runs of table 1.
-3. supine_to_standing for N in --sizes: iterations, status, time per iteration, and time per
-   iteration per 100 intervals (constant if the cost of an iteration is linear in N). Runs are
-   stopped after --max-wall s of Ipopt (``max_wall_time``) and say so.
+   in the rest (MUMPS and Ipopt's own work), MUMPS factorisations per iteration (counted in
+   Ipopt's journal) and the rest per factorisation, from the runs of table 1.
+3. Each task started from the full dynamics on N // 4 intervals instead of the pseudo-static
+   phase: iterations, time, and which local optimum it reaches.
+4. supine_to_standing for N in --sizes on the default path (``coarse="auto"``), one row per phase:
+   iterations, status, time per iteration, factorisations per iteration, and the functions' time
+   per iteration and the rest's time per factorisation per 100 intervals (constant if linear in
+   N). Runs are stopped after --max-wall s of Ipopt (``max_wall_time``) and say so.
 
     python benchmarks/speed.py [--repeats 3] [--naive-repeats 1] [--sizes 100 200 400 700 1000 2000]
-    python benchmarks/speed.py --one TASK --impl ours|naive [--N N]   # one process, prints JSON
+    python benchmarks/speed.py --one TASK --impl ours|naive [--N N] [--start plain|auto|coarse]   # JSON
 """
 
 from __future__ import annotations
@@ -23,15 +28,19 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from datetime import date
 
 sys.path.insert(0, os.path.dirname(__file__))
 
 FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
+FACTORIZATION = "Calling MUMPS-2 for numerical factorization"  # a line of Ipopt's journal, level 7
+FACTOR_SIZE = re.compile(r"Number of doubles for MUMPS to hold factorization \(INFO\(9\)\) = (\d+)")
 
 
 def naive(nlp):
@@ -53,31 +62,52 @@ def naive(nlp):
     nlp.solver = solver
 
 
-def one(task_name: str, impl: str, N: int, max_wall: float | None) -> dict:
-    """Build and solve once in this process; what it took."""
+def one(task_name: str, impl: str, N: int, max_wall: float | None, start: str = "plain") -> dict:
+    """Build and solve once in this process; what it took.
+
+    ``start``: "plain" is PS+D from the linear guess (``coarse=None``, even at N = 2000), "auto" the
+    default path (``coarse="auto"``), "coarse" the full dynamics on N // 4 intervals, then on N.
+    Ipopt's journal (level 7, a temporary file) gives each phase's count of MUMPS factorisations.
+    """
     import robot
     from ocp.humanoid import humanoid_task
     from ocp.problem import Problem
 
     t0 = time.perf_counter()
-    ipopt = {"max_wall_time": float(max_wall)} if max_wall else {}
-    problem = Problem(humanoid_task(task_name).with_options(N=N), model=robot.humanoid("pinocchio"),
-                      compiled=(impl == "ours"), ipopt=ipopt)
-    if impl == "naive":
-        for static in (True, False):
-            naive(problem.nlp(static))
-    result = problem.solve(fidelity=False, coarse=None)  # the plain PS+D path, even at N = 2000
+    with tempfile.TemporaryDirectory() as folder:
+        journal = os.path.join(folder, "ipopt.txt")
+        ipopt = {"output_file": journal, "file_print_level": 7, "file_append": "yes"}
+        if max_wall:
+            ipopt["max_wall_time"] = float(max_wall)
+        problem = Problem(humanoid_task(task_name).with_options(N=N), model=robot.humanoid("pinocchio"),
+                          compiled=(impl == "ours"), ipopt=ipopt)
+        if impl == "naive":
+            for static in (True, False):
+                naive(problem.nlp(static))
+        options = {"plain": {"coarse": None}, "auto": {"coarse": "auto"},
+                   "coarse": {"coarse": N // 4, "pseudo_static": False}}[start]
+        result = problem.solve(fidelity=False, **options)
+        with open(journal) as text:  # one chunk per Ipopt run, each ending with its EXIT line
+            runs = text.read().split("EXIT:")[:-1]
+    if len(runs) != len(result.phases):
+        raise RuntimeError(f"Ipopt's journal has {len(runs)} runs, the result {len(result.phases)} phases")
+    factorizations = [run.count(FACTORIZATION) for run in runs]
+    factor_mb = [8e-6 * max(map(int, FACTOR_SIZE.findall(run)), default=0) for run in runs]
+    coarse = result.options.get("coarse", N)
     phases = [{"name": ph.name, "iterations": ph.iterations, "wall": ph.wall_time, "status": ph.status,
-               **{k: ph.timings.get(f"t_wall_{k}", 0.0) for k in FUNCTIONS}} for ph in result.phases]
-    return {"task": task_name, "impl": impl, "N": N, "success": result.success, "iterations": result.iterations,
-            "ipopt": result.solve_time, "in_process": time.perf_counter() - t0, "phases": phases,
-            "cost": sum(result.costs.values())}
+               "factorizations": n, "factor_mb": mb, "intervals": coarse if ph.name.startswith("coarse_") else N,
+               **{k: ph.timings.get(f"t_wall_{k}", 0.0) for k in FUNCTIONS},
+               "calls": {k: ph.timings.get(f"n_call_{k}", 0.0) for k in FUNCTIONS}}
+              for ph, n, mb in zip(result.phases, factorizations, factor_mb)]
+    return {"task": task_name, "impl": impl, "N": N, "start": start, "success": result.success,
+            "iterations": result.iterations, "ipopt": result.solve_time, "in_process": time.perf_counter() - t0,
+            "phases": phases, "cost": sum(result.costs.values())}
 
 
-def process(task_name: str, impl: str, N: int = 100, max_wall: float | None = None) -> dict:
+def process(task_name: str, impl: str, N: int = 100, max_wall: float | None = None, start: str = "plain") -> dict:
     """``one`` in a fresh interpreter; adds its whole wall time, start-up and imports included."""
     t0 = time.perf_counter()
-    cmd = [sys.executable, __file__, "--one", task_name, "--impl", impl, "--N", str(N)]
+    cmd = [sys.executable, __file__, "--one", task_name, "--impl", impl, "--N", str(N), "--start", start]
     if max_wall:
         cmd += ["--max-wall", str(max_wall)]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True)
@@ -87,17 +117,32 @@ def process(task_name: str, impl: str, N: int = 100, max_wall: float | None = No
 
 
 def per_iteration(records: list[dict]) -> dict[str, float]:
-    """Median over runs of ms per iteration in each function and in the rest, all phases."""
-    shares = {k: [] for k in (*FUNCTIONS, "rest", "total")}
+    """Median over runs of ms per iteration in each function and in the rest, all phases, and of
+    factorisations per iteration and ms of the rest per factorisation."""
+    shares = {k: [] for k in (*FUNCTIONS, "rest", "total", "factorizations", "per_factorization")}
     for r in records:
         its = max(sum(ph["iterations"] for ph in r["phases"]), 1)
+        factorizations = max(sum(ph["factorizations"] for ph in r["phases"]), 1)
         wall = sum(ph["wall"] for ph in r["phases"])
         spent = {k: sum(ph[k] for ph in r["phases"]) for k in FUNCTIONS}
         for k in FUNCTIONS:
             shares[k].append(1000 * spent[k] / its)
-        shares["rest"].append(1000 * (wall - sum(spent.values())) / its)
+        rest = 1000 * (wall - sum(spent.values()))
+        shares["rest"].append(rest / its)
         shares["total"].append(1000 * wall / its)
+        shares["factorizations"].append(factorizations / its)
+        shares["per_factorization"].append(rest / factorizations)
     return {k: statistics.median(v) for k, v in shares.items()}
+
+
+def import_time(repeats: int) -> float:
+    """Median wall time of a fresh ``python -c "import ocp"``: the floor of any whole process."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import ocp"], check=True)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
 def main() -> int:
@@ -113,7 +158,9 @@ def main() -> int:
     args = parser.parse_args()
 
     process("standing_to_supine", "ours", N=100)  # compiles the derivatives if the cache is cold
-    speed, breakdown = [], []
+    floor = import_time(5)
+    speed, breakdown, coarse = [], [], []
+    columns = (*FUNCTIONS, "rest", "total", "factorizations", "per_factorization")
     for name in args.tasks:
         ours = [process(name, "ours") for _ in range(args.repeats)]
         naive_runs = [process(name, "naive") for _ in range(args.naive_repeats)]
@@ -121,25 +168,35 @@ def main() -> int:
         whole = statistics.median(r["process"] for r in ours)
         naive_whole = statistics.median(r["process"] for r in naive_runs)
         naive_ipopt = statistics.median(r["ipopt"] for r in naive_runs)
-        speed.append(f"| {name} | {ours[0]['iterations']} | {ipopt:.2f} | {whole:.2f} | {naive_runs[0]['iterations']} | "
-                     f"{naive_ipopt:.1f} | {naive_whole:.1f} | {naive_whole / whole:.0f}x | "
-                     f"{'yes' if ipopt < 1.0 else 'no'} |")
+        speed.append(f"| {name} | {ours[0]['iterations']} | {ipopt:.2f} | {whole:.2f} | "
+                     f"{naive_runs[0]['iterations']} | {naive_ipopt:.1f} | {naive_whole:.1f} | "
+                     f"{naive_whole / whole:.0f}x | {naive_whole / 50:.2f} | {'yes' if ipopt < 1.0 else 'no'} |")
         print(speed[-1], flush=True)
         b, nb = per_iteration(ours), per_iteration(naive_runs)
-        breakdown.append(f"| {name} | ours | " + " | ".join(f"{b[k]:.2f}" for k in (*FUNCTIONS, "rest", "total")) + " |")
-        breakdown.append("| | naive | " + " | ".join(f"{nb[k]:.2f}" for k in (*FUNCTIONS, "rest", "total")) + " |")
+        breakdown.append(f"| {name} | ours | " + " | ".join(f"{b[k]:.2f}" for k in columns) + " |")
+        breakdown.append("| | naive | " + " | ".join(f"{nb[k]:.2f}" for k in columns) + " |")
         print(breakdown[-2], breakdown[-1], sep="\n", flush=True)
+        fast = [process(name, "ours", start="coarse") for _ in range(args.repeats)]
+        fast_ipopt = statistics.median(r["ipopt"] for r in fast)
+        its = " + ".join(str(ph["iterations"]) for ph in fast[0]["phases"])
+        fast_whole = statistics.median(r["process"] for r in fast)
+        coarse.append(f"| {name} | {its} | {fast_ipopt:.2f} | {fast_whole:.2f} | {fast[0]['cost']:.0f} | "
+                      f"{ours[0]['cost']:.0f} | {'yes' if fast_ipopt < 1.0 else 'no'} |")
+        print(coarse[-1], flush=True)
 
     growth = []
     for N in args.sizes:
-        r = process("supine_to_standing", "ours", N=N, max_wall=args.max_wall)
-        its = max(r["iterations"], 1)
-        ms = 1000 * r["ipopt"] / its
-        statuses = " + ".join(f"{ph['iterations']} ({ph['status']})" for ph in r["phases"])
-        f_ms = 1000 * sum(sum(ph[k] for k in FUNCTIONS) for ph in r["phases"]) / its
-        growth.append(f"| {N} | {statuses} | {r['ipopt']:.1f} | {ms:.1f} | {100 * ms / N:.2f} | "
-                      f"{100 * f_ms / N:.2f} | {100 * (ms - f_ms) / N:.2f} | {r['success']} |")
-        print(growth[-1], flush=True)
+        r = process("supine_to_standing", "ours", N=N, max_wall=args.max_wall, start="auto")
+        for ph in r["phases"]:
+            its, n = max(ph["iterations"], 1), ph["intervals"]
+            f_ms = 1000 * sum(ph[k] for k in FUNCTIONS) / its
+            once = 1000 * sum(ph[k] / max(ph["calls"][k], 1) for k in FUNCTIONS)  # each function once
+            rest = 1000 * ph["wall"] - f_ms * its
+            growth.append(f"| {N} | {ph['name']} ({n} intervals) | {ph['iterations']} ({ph['status']}) | "
+                          f"{ph['wall']:.1f} | {1000 * ph['wall'] / its:.1f} | {ph['factorizations'] / its:.2f} | "
+                          f"{100 * f_ms / n:.2f} | {100 * once / n:.2f} | "
+                          f"{100 * rest / max(ph['factorizations'], 1) / n:.2f} | {100 * ph['factor_mb'] / n:.2f} |")
+            print(growth[-1], flush=True)
 
     command = (f"`python benchmarks/speed.py --repeats {args.repeats} --naive-repeats {args.naive_repeats} "
                f"--sizes {' '.join(map(str, args.sizes))} --max-wall {args.max_wall:g}`")
@@ -152,23 +209,39 @@ def main() -> int:
         "structure). Whole process: a fresh interpreter that imports, builds and solves.",
         "",
         f"| task | iterations | Ipopt (s, median of {args.repeats}) | whole process (s) | naive iterations | "
-        f"naive Ipopt (s) | naive whole process (s) | whole process, naive / ours | under 1 s |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        f"naive Ipopt (s) | naive whole process (s) | whole process, naive / ours | 50x needs (s) | under 1 s |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         *speed,
         "",
-        "Milliseconds per Ipopt iteration (both phases), median over the runs above: each function evaluation "
-        "(casadi's timers) and the rest (MUMPS factorisations and solves, Ipopt's own linear algebra).",
+        f"A fresh `python -c \"import ocp\"` alone takes {floor:.2f} s (median of 5): the floor of any whole "
+        "process, against the column \"50x needs\".",
         "",
-        "| task | build | f | g | grad f | jac g | hess L | rest | total |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "Per Ipopt iteration (both phases), median over the runs above: milliseconds in each function evaluation "
+        "(casadi's timers) and in the rest (MUMPS factorisations and solves, Ipopt's own linear algebra); MUMPS "
+        "numerical factorisations per iteration (Ipopt's journal: more than one when the inertia is corrected); "
+        "milliseconds of the rest per factorisation.",
+        "",
+        "| task | build | f | g | grad f | jac g | hess L | rest | total | factorisations per iteration | "
+        "rest per factorisation |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         *breakdown,
         "",
-        f"supine_to_standing against N (Ipopt stopped after {args.max_wall:g} s): ms per iteration per 100 "
-        "intervals stays flat when the cost of an iteration is linear in N.",
+        f"A coarse start instead of the pseudo-static phase: the full dynamics on N // 4 = 25 intervals from the "
+        f"linear guess, sampled onto N = 100, then the full dynamics there (`solve(coarse=25, pseudo_static=False)`, "
+        f"CLI `--coarse 25 --direct`; median of {args.repeats}). The cost column says which local optimum it finds.",
         "",
-        "| N | iterations (status) per phase | Ipopt (s) | ms per iteration | per 100 intervals | of which functions | "
-        "of which the rest | converged |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| task | iterations (coarse + fine) | Ipopt (s) | whole process (s) | cost | cost with PS+D | under 1 s |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+        *coarse,
+        "",
+        f"supine_to_standing against N, the default path (`coarse=\"auto\"`: above 1000 intervals the coarse "
+        f"phases first; Ipopt stopped after {args.max_wall:g} s), one row per phase. Linear in N means flat "
+        "per-100-interval columns.",
+        "",
+        "| N | phase | iterations (status) | Ipopt (s) | ms per iteration | factorisations per iteration | "
+        "functions, ms per iteration per 100 intervals | the five functions once, ms per 100 intervals | "
+        "rest, ms per factorisation per 100 intervals | MUMPS factor, MB per 100 intervals |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         *growth,
     ])
     print(text)
@@ -183,7 +256,8 @@ if __name__ == "__main__":
         parser.add_argument("--impl", choices=("ours", "naive"), required=True)
         parser.add_argument("--N", type=int, default=100)
         parser.add_argument("--max-wall", type=float, default=None)
+        parser.add_argument("--start", choices=("plain", "auto", "coarse"), default="plain")
         a = parser.parse_args()
-        print(json.dumps(one(a.one, a.impl, a.N, a.max_wall)))
+        print(json.dumps(one(a.one, a.impl, a.N, a.max_wall, a.start)))
         sys.exit(0)
     sys.exit(main())

@@ -377,7 +377,7 @@ class Problem:
             phases.append(Phase(
                 name=name, status=stats["return_status"], success=bool(stats["success"]),
                 iterations=int(stats["iter_count"]), wall_time=wall_time, build_time=setup,
-                timings={k: float(v) for k, v in stats.items() if k.startswith("t_wall_")},
+                timings={k: float(v) for k, v in stats.items() if k.startswith(("t_wall_", "n_call_"))},
             ))
             if not phases[-1].success:
                 break  # a failed stage is reported, never used to warm-start the next

@@ -24,7 +24,7 @@ class Phase:
     iterations: int
     wall_time: float  # s, wall time of the Ipopt call
     build_time: float  # s, outside the Ipopt call: building (when not cached), packing, reading out
-    timings: dict = field(default_factory=dict)  # Ipopt's t_wall_* statistics, s
+    timings: dict = field(default_factory=dict)  # casadi's t_wall_* (s) and n_call_* statistics of the Ipopt call
 
 
 @lru_cache(maxsize=1)

@@ -10,14 +10,16 @@ Four tables (Pinocchio backend, PS+D, augmented, minimal):
    straight into casadi), run once per task (--naive-repeats); beside it, the floor of any whole
    process (a fresh ``python -c "import ocp"``).
 2. Per Ipopt iteration: milliseconds in each function evaluation (casadi's ``t_wall_nlp_*``) and
-   in the rest (MUMPS and Ipopt's own work), MUMPS factorisations per iteration (counted in
-   Ipopt's journal) and the rest per factorisation, from the runs of table 1.
+   in the rest, split by Ipopt's timing statistics into the search direction (MUMPS
+   factorisations and solves) and Ipopt's other work; MUMPS factorisations per iteration (counted
+   in Ipopt's journal) and the search direction's time per factorisation, from the runs of table 1.
 3. Each task started from the full dynamics on N // 4 intervals instead of the pseudo-static
    phase: iterations, time, and which local optimum it reaches.
 4. supine_to_standing for N in --sizes on the default path (``coarse="auto"``), one row per phase:
-   iterations, status, time per iteration, factorisations per iteration, and the functions' time
-   per iteration and the rest's time per factorisation per 100 intervals (constant if linear in
-   N). Runs are stopped after --max-wall s of Ipopt (``max_wall_time``) and say so.
+   iterations, status, time per iteration, factorisations per iteration, and per 100 intervals
+   (constant if linear in N) the functions' time per iteration and once, the search direction's
+   time per factorisation and the size of MUMPS's factor. Runs are stopped after --max-wall s of
+   Ipopt (``max_wall_time``) and say so.
 
     python benchmarks/speed.py [--repeats 3] [--naive-repeats 1] [--sizes 100 200 400 700 1000 2000]
     python benchmarks/speed.py --one TASK --impl ours|naive [--N N] [--start plain|auto|coarse]   # JSON
@@ -41,6 +43,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 FACTORIZATION = "Calling MUMPS-2 for numerical factorization"  # a line of Ipopt's journal, level 7
 FACTOR_SIZE = re.compile(r"Number of doubles for MUMPS to hold factorization \(INFO\(9\)\) = (\d+)")
+SEARCH_DIRECTION = re.compile(r"ComputeSearchDirection\.*:.*wall: *([0-9.]+)\)")  # Ipopt's timing statistics
 
 
 def naive(nlp):
@@ -76,7 +79,8 @@ def one(task_name: str, impl: str, N: int, max_wall: float | None, start: str = 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
         journal = os.path.join(folder, "ipopt.txt")
-        ipopt = {"output_file": journal, "file_print_level": 7, "file_append": "yes"}
+        ipopt = {"output_file": journal, "file_print_level": 7, "file_append": "yes",
+                 "print_timing_statistics": "yes"}
         if max_wall:
             ipopt["max_wall_time"] = float(max_wall)
         problem = Problem(humanoid_task(task_name).with_options(N=N), model=robot.humanoid("pinocchio"),
@@ -93,12 +97,14 @@ def one(task_name: str, impl: str, N: int, max_wall: float | None, start: str = 
         raise RuntimeError(f"Ipopt's journal has {len(runs)} runs, the result {len(result.phases)} phases")
     factorizations = [run.count(FACTORIZATION) for run in runs]
     factor_mb = [8e-6 * max(map(int, FACTOR_SIZE.findall(run)), default=0) for run in runs]
+    searching = [float(SEARCH_DIRECTION.search(run)[1]) for run in runs]
     coarse = result.options.get("coarse", N)
     phases = [{"name": ph.name, "iterations": ph.iterations, "wall": ph.wall_time, "status": ph.status,
-               "factorizations": n, "factor_mb": mb, "intervals": coarse if ph.name.startswith("coarse_") else N,
+               "factorizations": n, "factor_mb": mb, "search": search,
+               "intervals": coarse if ph.name.startswith("coarse_") else N,
                **{k: ph.timings.get(f"t_wall_{k}", 0.0) for k in FUNCTIONS},
                "calls": {k: ph.timings.get(f"n_call_{k}", 0.0) for k in FUNCTIONS}}
-              for ph, n, mb in zip(result.phases, factorizations, factor_mb)]
+              for ph, n, mb, search in zip(result.phases, factorizations, factor_mb, searching)]
     return {"task": task_name, "impl": impl, "N": N, "start": start, "success": result.success,
             "iterations": result.iterations, "ipopt": result.solve_time, "in_process": time.perf_counter() - t0,
             "phases": phases, "cost": sum(result.costs.values())}
@@ -117,9 +123,10 @@ def process(task_name: str, impl: str, N: int = 100, max_wall: float | None = No
 
 
 def per_iteration(records: list[dict]) -> dict[str, float]:
-    """Median over runs of ms per iteration in each function and in the rest, all phases, and of
-    factorisations per iteration and ms of the rest per factorisation."""
-    shares = {k: [] for k in (*FUNCTIONS, "rest", "total", "factorizations", "per_factorization")}
+    """Median over runs of ms per iteration in each function, the search direction and Ipopt's
+    other work, all phases, and of factorisations per iteration and ms of the search direction per
+    factorisation."""
+    shares = {k: [] for k in (*FUNCTIONS, "search", "other", "total", "factorizations", "per_factorization")}
     for r in records:
         its = max(sum(ph["iterations"] for ph in r["phases"]), 1)
         factorizations = max(sum(ph["factorizations"] for ph in r["phases"]), 1)
@@ -127,11 +134,12 @@ def per_iteration(records: list[dict]) -> dict[str, float]:
         spent = {k: sum(ph[k] for ph in r["phases"]) for k in FUNCTIONS}
         for k in FUNCTIONS:
             shares[k].append(1000 * spent[k] / its)
-        rest = 1000 * (wall - sum(spent.values()))
-        shares["rest"].append(rest / its)
+        search = 1000 * sum(ph["search"] for ph in r["phases"])
+        shares["search"].append(search / its)
+        shares["other"].append(1000 * (wall - sum(spent.values())) / its - search / its)
         shares["total"].append(1000 * wall / its)
         shares["factorizations"].append(factorizations / its)
-        shares["per_factorization"].append(rest / factorizations)
+        shares["per_factorization"].append(search / factorizations)
     return {k: statistics.median(v) for k, v in shares.items()}
 
 
@@ -160,7 +168,7 @@ def main() -> int:
     process("standing_to_supine", "ours", N=100)  # compiles the derivatives if the cache is cold
     floor = import_time(5)
     speed, breakdown, coarse = [], [], []
-    columns = (*FUNCTIONS, "rest", "total", "factorizations", "per_factorization")
+    columns = (*FUNCTIONS, "search", "other", "total", "factorizations", "per_factorization")
     for name in args.tasks:
         ours = [process(name, "ours") for _ in range(args.repeats)]
         naive_runs = [process(name, "naive") for _ in range(args.naive_repeats)]
@@ -191,11 +199,11 @@ def main() -> int:
             its, n = max(ph["iterations"], 1), ph["intervals"]
             f_ms = 1000 * sum(ph[k] for k in FUNCTIONS) / its
             once = 1000 * sum(ph[k] / max(ph["calls"][k], 1) for k in FUNCTIONS)  # each function once
-            rest = 1000 * ph["wall"] - f_ms * its
             growth.append(f"| {N} | {ph['name']} ({n} intervals) | {ph['iterations']} ({ph['status']}) | "
                           f"{ph['wall']:.1f} | {1000 * ph['wall'] / its:.1f} | {ph['factorizations'] / its:.2f} | "
                           f"{100 * f_ms / n:.2f} | {100 * once / n:.2f} | "
-                          f"{100 * rest / max(ph['factorizations'], 1) / n:.2f} | {100 * ph['factor_mb'] / n:.2f} |")
+                          f"{100 * 1000 * ph['search'] / max(ph['factorizations'], 1) / n:.2f} | "
+                          f"{100 * ph['factor_mb'] / n:.2f} |")
             print(growth[-1], flush=True)
 
     command = (f"`python benchmarks/speed.py --repeats {args.repeats} --naive-repeats {args.naive_repeats} "
@@ -217,13 +225,14 @@ def main() -> int:
         "process, against the column \"50x needs\".",
         "",
         "Per Ipopt iteration (both phases), median over the runs above: milliseconds in each function evaluation "
-        "(casadi's timers) and in the rest (MUMPS factorisations and solves, Ipopt's own linear algebra); MUMPS "
+        "(casadi's timers), in computing the search direction (Ipopt's timing statistics: MUMPS factorisations and "
+        "solves) and in Ipopt's other work (line search, convergence checks, vector operations); MUMPS "
         "numerical factorisations per iteration (Ipopt's journal: more than one when the inertia is corrected); "
-        "milliseconds of the rest per factorisation.",
+        "milliseconds of the search direction per factorisation.",
         "",
-        "| task | build | f | g | grad f | jac g | hess L | rest | total | factorisations per iteration | "
-        "rest per factorisation |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| task | build | f | g | grad f | jac g | hess L | search direction | other | total | "
+        "factorisations per iteration | search direction per factorisation |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         *breakdown,
         "",
         f"A coarse start instead of the pseudo-static phase: the full dynamics on N // 4 = 25 intervals from the "
@@ -240,7 +249,7 @@ def main() -> int:
         "",
         "| N | phase | iterations (status) | Ipopt (s) | ms per iteration | factorisations per iteration | "
         "functions, ms per iteration per 100 intervals | the five functions once, ms per 100 intervals | "
-        "rest, ms per factorisation per 100 intervals | MUMPS factor, MB per 100 intervals |",
+        "search direction, ms per factorisation per 100 intervals | MUMPS factor, MB per 100 intervals |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         *growth,
     ])

@@ -70,7 +70,8 @@ def one(task_name: str, impl: str, N: int, max_wall: float | None, start: str = 
 
     ``start``: "plain" is PS+D from the linear guess (``coarse=None``, even at N = 2000), "auto" the
     default path (``coarse="auto"``), "coarse" the full dynamics on N // 4 intervals, then on N.
-    Ipopt's journal (level 7, a temporary file) gives each phase's count of MUMPS factorisations.
+    Ipopt's journal (level 7, a temporary file) gives each phase's count of MUMPS factorisations,
+    the size of the factor and the search direction's time.
     """
     import robot
     from ocp.humanoid import humanoid_task

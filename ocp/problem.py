@@ -36,6 +36,8 @@ IPOPT_DEFAULTS = {
     "max_iter": 3000,
     "tol": 1e-8,
     "mu_strategy": "monotone",  # measured: fewer and cheaper iterations than "adaptive" here
+    # The fixed ends' bound multipliers cost casadi a second gradient per iteration; nothing needs them.
+    "fixed_variable_treatment": "make_parameter_nodual",
 }
 LINEAR_SOLVERS = ("mumps", "spral")  # what the casadi wheel's Ipopt has
 

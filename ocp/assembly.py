@@ -156,6 +156,11 @@ def _csc(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray):
     return sp, where
 
 
+def _summing(nnz: int, where: np.ndarray) -> ca.DM:
+    """The (nnz, len(where)) matrix that adds entry i of a list into nonzero where[i]."""
+    return ca.DM(ca.Sparsity.triplet(nnz, where.size, where.tolist(), list(range(where.size))), 1.0)
+
+
 class BlockNLP:
     """Gathers stages into an NLP for nlpsol, with its derivative Functions.
 
@@ -197,7 +202,7 @@ class BlockNLP:
                 _check_linear(stage, weights)
             keep = np.ones(n_parameters)
             keep[weights] = 0.0
-            E = ca.DM(ca.Sparsity.triplet(n_parameters, weights.size, weights.tolist(), list(range(weights.size))), 1.0)
+            E = _summing(n_parameters, weights)
 
             def with_weights(w):  # p with its cost weights replaced by w
                 return p * ca.DM(keep) + ca.mtimes(E, w)
@@ -258,7 +263,7 @@ class BlockNLP:
         g = ca.vertcat(*g_parts, *budget_c)
 
         gi = np.concatenate(grad_idx)
-        S = ca.DM(ca.Sparsity.triplet(nx, gi.size, gi.tolist(), list(range(gi.size))), 1.0)
+        S = _summing(nx, gi)
         grad = ca.mtimes(S, ca.vertcat(*grad_vals))
 
         jsp, jwhere = _csc(row, nx, np.concatenate(jac_rows), np.concatenate(jac_cols))
@@ -271,7 +276,7 @@ class BlockNLP:
             jac = ca.vertcat(jac, *[ca.mtimes(S, ca.vertcat(*parts)).T for parts in budget_grad])
 
         hsp, hwhere = _csc(nx, nx, np.concatenate(hess_rows), np.concatenate(hess_cols))
-        Sh = ca.DM(ca.Sparsity.triplet(hsp.nnz(), hwhere.size, hwhere.tolist(), list(range(hwhere.size))), 1.0)
+        Sh = _summing(hsp.nnz(), hwhere)
         hess = ca.MX(hsp, ca.mtimes(Sh, ca.vertcat(*hess_vals)))
 
         self.problem = {"x": x, "p": p_all, "f": f, "g": g}

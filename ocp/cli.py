@@ -234,18 +234,18 @@ def _mpc(args: argparse.Namespace) -> int:
         raise ValueError(f"--horizon {args.horizon} is longer than the task's {task.N} intervals")
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise ValueError(f"--settle must be a non-negative number of seconds, got {args.settle}")
-    if args.mode == "rti":
-        from ocp import mpc
+    from ocp import mpc
 
+    damping = args.damping or mpc.DAMPING
+    if args.mode == "rti":
         try:
-            mpc.rti_qpsol(args.qpsol, args.hessian, args.damping or mpc.DAMPING)
+            mpc.rti_qpsol(args.qpsol, args.hessian, damping)
         except ValueError as e:
             raise ValueError(f"--{e}") from None
     if push is not None and push.start >= task.T + args.settle:
         raise ValueError(f"--push starts at {push.start:g} s, after the run ends ({task.T + args.settle:g} s)")
     out = args.out
     with staged(out, replaces=MPC_OUTPUTS) as stage:  # checked and locked before any work
-        from ocp import mpc
         from ocp.problem import Problem
 
         print(f"planning {args.task} (N = {task.N}, T = {task.T:g} s) ...", flush=True)
@@ -257,8 +257,8 @@ def _mpc(args: argparse.Namespace) -> int:
             print(f"getup mpc: the plan of {args.task} did not converge: {plan.failure}", file=sys.stderr)
             return DID_NOT_CONVERGE
         runs = mpc.closed_loop(plan, model, push=push, horizon=args.horizon, settle=args.settle, mode=args.mode,
-                               qpsol=args.qpsol, hessian=args.hessian,
-                               damping=args.damping or mpc.DAMPING, log=lambda line: print(line, flush=True))
+                               qpsol=args.qpsol, hessian=args.hessian, damping=damping,
+                               log=lambda line: print(line, flush=True))
         with _named_as(stage, out):
             plan.save(stage / "plan")
             for name, result in runs.items():

@@ -50,6 +50,7 @@ import casadi as ca
 
 from ocp import budget as budgeting
 from ocp import simulate
+from ocp.assembly import _csc, _summing
 from ocp.formulation import joint_bounds, limit_bounds
 from ocp.problem import Problem
 from ocp.result import Result
@@ -307,8 +308,8 @@ class _CostCurvature:
         diagonal = np.zeros(n)
         diagonal[damped] = damping
         self.diagonal = diagonal
-        self.damping = ca.diag(ca.DM(diagonal))
-        self.stages, total = [], self.damping.sparsity()
+        self.damped = ca.diag(ca.DM(diagonal))  # every H starts from it
+        self.stages, total = [], self.damped.sparsity()
         for stage in nlp.stages:
             if not ca.depends_on(stage.c, stage.z):
                 continue
@@ -316,14 +317,9 @@ class _CostCurvature:
             nz = stage.z.numel()
             rows = np.repeat(stage.index.T[:, :, None], nz, axis=2).ravel()  # entry (k, i, j) of the pieces
             cols = np.repeat(stage.index.T[:, None, :], nz, axis=1).ravel()
-            # pieces overlap where they share variables (an interval's two nodes): sum them with a
-            # sparse matrix from the pieces' entries to the stage pattern's nonzeros
-            pattern = ca.Sparsity.triplet(n, n, rows.tolist(), cols.tolist())
-            r, c = pattern.get_triplet()
-            position = {(i, j): m for m, (i, j) in enumerate(zip(r, c))}
-            where = np.array([position[(i, j)] for i, j in zip(rows, cols)])
-            gather = ca.DM(ca.Sparsity.triplet(pattern.nnz(), len(where), where.tolist(), list(range(len(where)))),
-                           1.0)
+            # pieces overlap where they share variables (an interval's two nodes): summed as BlockNLP sums
+            pattern, where = _csc(n, n, rows, cols)
+            gather = _summing(pattern.nnz(), where)
             constant = not ca.depends_on(hessian, stage.z)
             reads = np.nonzero(np.array(ca.which_depends(ca.vec(hessian), stage.p, 1, False), dtype=bool))[0]
             self.stages.append({
@@ -355,7 +351,7 @@ class _CostCurvature:
 
     def __call__(self, x, p) -> ca.DM:
         p = np.asarray(p, dtype=float)[:self.n_own]
-        H = self.damping
+        H = self.damped
         for entry in self.stages:
             H = H + self._projected(entry, x, p)[1]
         return ca.DM(self.sparsity, H) if H.sparsity() != self.sparsity else H
@@ -402,7 +398,7 @@ class RealTimeIteration:
         block = nlp.block
         fns = block.options
         x, p, lam_g = ca.MX.sym("x", block.nx), ca.MX.sym("p", block.n_parameters), ca.MX.sym("lam_g", block.ng)
-        f, grad = fns["grad_f"](x, p)
+        _, grad = fns["grad_f"](x, p)
         g, jac = fns["jac_g"](x, p)
         self.hessian, self.damping = hessian, float(damping)
         self.qpsol, self.nx, self.ng = qpsol, block.nx, block.ng

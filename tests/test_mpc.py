@@ -217,10 +217,10 @@ def test_the_rti_cost_hessian_is_the_costs_made_convex_piece_by_piece(models):
     damped = np.array(ca.DM(mpc._CostCurvature(nlp, 0.5)(x, p)))
     assert np.linalg.eigvalsh(cost).min() < -1.0
     assert np.linalg.eigvalsh(convex).min() > -1e-9 * np.abs(convex).max()
-    u = nlp.layout.unpack(np.arange(nlp.block.nx))["u"].ravel()
+    index = nlp.layout.unpack(np.arange(nlp.block.nx))
+    u = index["u"].ravel()
     assert np.allclose(convex[u], cost[u], rtol=0, atol=1e-9 * np.abs(cost).max())
     assert not np.allclose(convex, cost)
-    index = nlp.layout.unpack(np.arange(nlp.block.nx))
     expected = np.zeros(nlp.block.nx)
     expected[np.concatenate([index[k].ravel() for k in ("q", "v", "u")])] = 0.5  # not the contact forces
     assert np.allclose(damped - convex, np.diag(expected), rtol=0, atol=1e-12)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -44,10 +45,67 @@ def test_each_figure_is_written_and_not_blank(result, tmp_path, name):
     assert not_blank(path)
 
 
-def test_filmstrip_frames_every_071_s(result):
-    frames = figures._frames(result, figures.FRAME_PERIOD)
-    np.testing.assert_allclose(np.diff(result.t[frames])[:-1], 0.71, atol=result.t[1] + 1e-9)
-    assert frames[-1] == len(result.t) - 1
+def test_filmstrip_frames_are_evenly_spaced_over_the_whole_motion(result):
+    reference = dataclasses.replace(result, t=np.linspace(0.0, 5.0, 101))  # T = 5 s, N = 100
+    frames, every = figures._frames(reference)
+    assert every == pytest.approx(5 / 7)  # the thesis's 0.71 s: 5 s in 7 gaps
+    np.testing.assert_allclose(reference.t[frames], [0.0, 0.7, 1.45, 2.15, 2.85, 3.55, 4.3, 5.0], atol=1e-9)
+    for r in (reference, result):  # N = 100 and the fixture's N = 30
+        frames, every = figures._frames(r)
+        assert frames[0] == 0 and frames[-1] == len(r.t) - 1
+        # Each at the node nearest to k T / n, so no two crowd at the end.
+        np.testing.assert_allclose(r.t[frames], every * np.arange(len(frames)), atol=(r.t[1] - r.t[0]) / 2 + 1e-9)
+    assert figures._frames(reference, period=1.0)[1] == pytest.approx(1.0)
+    assert len(figures._frames(reference, period=1.0)[0]) == 6
+    short = dataclasses.replace(result, t=np.linspace(0.0, 2.0, 41))  # under FRAMES * FRAME_PERIOD
+    frames, every = figures._frames(short)
+    assert len(frames) == figures.FRAMES + 1 and every == pytest.approx(2.0 / figures.FRAMES)
+    fig = figures.filmstrip(result)
+    assert "0.714 s per frame" in fig.axes[0].get_title()
+    plt.close(fig)
+
+
+def circles(fig) -> list:
+    """The contact circles a filmstrip drew (hollow markers), as Line2D artists."""
+    return [line for line in fig.axes[0].lines if line.get_marker() == "o" and line.get_markerfacecolor() == "none"]
+
+
+def test_filmstrip_circles_only_the_contacts_that_bear_weight(result):
+    fig = figures.filmstrip(result)
+    drawn = circles(fig)
+    heights = np.array([line.get_ydata()[0] for line in drawn])
+    assert drawn and heights.max() < 0.06  # not the hips and hands 0.8 m up in the standing frames
+    frames, _ = figures._frames(result)
+    assert len(drawn) < len(frames) * len(result.active)  # the last frames stand on the feet alone
+    touching = figures.bearing(result, frames)
+    assert set(touching[0]) == {result.point_names.index(n) for n in result.active}  # lying: all of them
+    assert touching[-1] == []
+    assert "contact bearing ≥ 10 N" in fig.axes[0].get_title()
+    plt.close(fig)
+    # Without active contacts (or with no force on them) nothing is circled, and nothing says so.
+    for other in (dataclasses.replace(result, active=()), dataclasses.replace(result, forces=0 * result.forces)):
+        fig = figures.filmstrip(other)
+        assert circles(fig) == []
+        assert ("bearing" in fig.axes[0].get_title()) == bool(other.active)
+        plt.close(fig)
+
+
+def test_hand_forces_stay_visible_where_the_hand_slides(result, tmp_path):
+    hand = result.point_names.index("hand")
+    forces = result.forces.copy()
+    forces[:, hand, 0] = forces[:, hand, 1]  # sliding all along with mu = 1: |F_t| = mu F_n
+    fig = figures.contact_forces(dataclasses.replace(result, forces=forces))
+    ax = fig.axes[0]
+    title = ax.get_title()
+    normal = next(line for line in ax.lines if line.get_label().startswith("normal"))
+    ax.get_legend().remove()  # its sample of the line would count
+    fig.savefig(tmp_path / "forces.png", dpi=80)
+    plt.close(fig)
+    image = mpimg.imread(tmp_path / "forces.png")[..., :3]
+    rgb, alpha = np.array(matplotlib.colors.to_rgb(normal.get_color())), normal.get_alpha() or 1.0
+    shown = alpha * rgb + (1 - alpha)  # the normal force's colour over the white axes
+    assert np.sum(np.all(np.abs(image - shown) < 0.04, axis=-1)) > 300  # not hidden under F_t
+    assert "|F_t| = \\mu F_n$ while it slides" in title  # and the figure says why they meet
 
 
 def test_overlay_of_two_motions(result, models, tmp_path):

@@ -19,8 +19,12 @@ from ocp.storage import write_atomic
 from viz import failure_mark
 
 JOINTS = ("ankle", "knee", "hip", "shoulder", "elbow")
-FRAME_PERIOD = 0.71  # s between stick figures, as in Figures 4.3, 4.8, 4.13 and 4.18
-FRAMES = 5  # intervals between stick figures at least, for a motion shorter than FRAMES * FRAME_PERIOD
+FRAME_PERIOD = 0.71  # s between stick figures, about: Figures 4.3, 4.8, 4.13 and 4.18 cut 5 s into 7 gaps
+FRAMES = 5  # gaps between stick figures at least, for a motion shorter than FRAMES * FRAME_PERIOD
+# A contact point is circled in a frame when its normal force is at least BEARING (N). The smooth
+# law of robot.contact never reaches zero: with the thesis's F0 = 400 N and kappa = 5e4 N/m a
+# point 4.7 cm above the ground still bears 10 N (8 N at 5 cm), one at 0.8 m nothing at all.
+BEARING = 10.0
 
 
 def joints(result) -> tuple[list[str], list[str]]:
@@ -62,11 +66,35 @@ def _plot_joints(ax, t, values, names, kinds, units, **style) -> list:
     return lines
 
 
-def _frames(result, period: float) -> np.ndarray:
-    """Node indices nearest to 0, period, 2 period, ... and always the last node."""
-    times = np.arange(0.0, result.t[-1] + 1e-9, period)
+def _frames(result, period: float | None = None) -> tuple[np.ndarray, float]:
+    """The nodes of the stick figures and their spacing (s): the motion's duration T cut into
+    n equal gaps, a figure at the node nearest to each k T / n (k = 0 ... n, so the first and the
+    last node are both shown and no two figures crowd at the end).
+
+    n = round(T / period), at least 1. ``period`` defaults to :data:`FRAME_PERIOD`, and then n is
+    at least :data:`FRAMES` (a motion shorter than FRAMES * FRAME_PERIOD still shows FRAMES + 1
+    figures). The spacing T / n is what the figure states: 5 / 7 = 0.714 s for the thesis's 5 s.
+    On a grid coarser than the spacing two k may share a node, which is shown once.
+    """
+    T = float(result.t[-1] - result.t[0])
+    n = max(FRAMES, round(T / FRAME_PERIOD)) if period is None else max(1, round(T / period))
+    times = result.t[0] + T * np.arange(n + 1) / n
     idx = np.abs(result.t[None, :] - times[:, None]).argmin(axis=1)
-    return np.unique(np.append(idx, len(result.t) - 1))
+    return np.unique(idx), T / n
+
+
+def bearing(result, nodes) -> list[list[int]]:
+    """For each node of ``nodes``, the indices of the active contact points whose normal force
+    there is at least :data:`BEARING` N: the points that touch the ground in that frame.
+
+    The force is the Result's own at the node's time (:meth:`ocp.result.Result.sample`: on the
+    interval grid the force of the interval that starts at the node, the last one at the end).
+    A Result without active contacts (or without forces) has none."""
+    active = [result.point_names.index(n) for n in result.active]
+    if not active or result.forces.size == 0:
+        return [[] for _ in nodes]
+    fn = result.sample(result.t[np.asarray(nodes)], names=("forces",))["forces"][:, :, 1]  # (frames, P)
+    return [[k for k in active if fn[j, k] >= BEARING] for j in range(len(fn))]
 
 
 def _title(ax, result, text: str) -> None:
@@ -89,26 +117,26 @@ def _stick(ax, points: np.ndarray, offset: float, color: str, alpha: float = 1.0
 
 
 def filmstrip(result, period: float | None = None, compare=None, labels=("result", "reference")):
-    """Stick figures every ``period`` seconds side by side (Figures 4.3 ...); with ``compare``,
-    a second Result drawn behind in another colour (Figures 5.1, 5.3, 5.5, 5.7).
+    """Stick figures evenly spaced over the motion, side by side (Figures 4.3 ...); with
+    ``compare``, a second Result drawn behind in another colour (Figures 5.1, 5.3, 5.5, 5.7).
 
-    ``period`` defaults to the thesis's 0.71 s, or T / 5 for a motion shorter than five of them
-    (so that it still shows six figures). The ground (height 0) is drawn when the task has one."""
-    if period is None:
-        T = float(result.t[-1])
-        period = FRAME_PERIOD if T >= FRAMES * FRAME_PERIOD else T / FRAMES
-    frames = _frames(result, period)
+    The figures are about ``period`` seconds apart, exactly T / n for n = round(T / period) gaps
+    (:func:`_frames`): by default the thesis's 0.71 s (0.714 s for T = 5 s), or T / 5 for a
+    motion shorter than five of them. The title states the spacing. An active contact point is
+    circled in the frames where it bears at least :data:`BEARING` N (:func:`bearing`). The ground
+    (height 0) is drawn when the task has one."""
+    frames, every = _frames(result, period)
     span = np.ptp(result.points[:, 0, :]) if result.points.size else 1.0
     spacing = max(1.6, span + 0.4)
     fig, ax = plt.subplots(figsize=(1.6 * len(frames) + 1, 3.2))
-    active = [result.point_names.index(n) for n in result.active]
+    touching = bearing(result, frames)
     ground = getattr(result.definition, "ground", True)
     for j, i in enumerate(frames):
         offset = j * spacing
         if compare is not None:
             k = int(np.argmin(np.abs(compare.t - result.t[i])))
             _stick(ax, compare.points[k], offset, "tab:red", alpha=0.45)
-        _stick(ax, result.points[i], offset, "tab:blue", contacts=active)
+        _stick(ax, result.points[i], offset, "tab:blue", contacts=touching[j])
         below = -0.12 if ground else result.points[i, 1, :].min() - 0.12  # under the figure
         ax.text(offset, below, f"{result.t[i]:.2f} s", ha="center", va="top", fontsize=8)
     if ground:
@@ -118,7 +146,9 @@ def filmstrip(result, period: float | None = None, compare=None, labels=("result
     ax.set_ylim(low - 0.25, max(low + 1.6, result.points[:, 1, :].max() + 0.1))
     ax.set_xticks([])
     ax.set_ylabel("height (m)")
-    title = f"{result.task}: {period:g} s per frame"
+    title = f"{result.task}: {every:.3g} s per frame"
+    if result.active:
+        title += f", ○ contact bearing ≥ {BEARING:g} N"
     if compare is not None:
         title += f" (blue: {labels[0]}, red: {labels[1]})"
     _title(ax, result, title)
@@ -178,21 +208,41 @@ def heel_constraints(result):
     return fig
 
 
+def _mu(result) -> float:
+    """The friction coefficient of the Result's contact model (the default one for a Result of
+    schema 1, which did not keep it)."""
+    from robot.contact import ContactModel
+
+    contact = getattr(result.definition, "contact", None)
+    return float((contact or ContactModel()).mu)
+
+
 def contact_forces(result, point: str | None = "hand"):
     """Normal and tangential ground force on one point (Figure 4.6), or with ``point=None`` on
-    every point with an active contact."""
+    every point with an active contact.
+
+    While a point slides its friction reaches the cone, |F_t| = mu F_n: with mu = 1 the
+    tangential curve lies on the normal one (or on its mirror, sliding the other way). So the
+    normal force is drawn as a thick light band and the tangential one as a thin dashed line on
+    top of it, and the title says what their meeting means."""
     points = list(result.active) if point is None else [point]
     tm = result.times("forces")
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    for name in points:
+    mu = _mu(result)
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    for c, name in enumerate(points):
         k = result.point_names.index(name)
         suffix = f" ({name})" if point is None else ""
-        ax.plot(tm, result.forces[:, k, 1], label=f"normal{suffix}")
-        ax.plot(tm, result.forces[:, k, 0], label=f"tangential{suffix}")
+        color = f"C{c}" if point is None else None
+        ax.plot(tm, result.forces[:, k, 1], lw=6, alpha=0.35, solid_capstyle="butt",
+                color=color or "tab:blue", label=f"normal $F_n${suffix}")
+        ax.plot(tm, result.forces[:, k, 0], lw=1.4, ls="--", color=color or "tab:orange",
+                label=f"tangential $F_t${suffix}")
+    ax.axhline(0.0, color="0.3", lw=0.8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("force (N)")
-    _title(ax, result, f"{result.task}: ground forces on the {point or ', '.join(points)}")
-    ax.legend()
+    _title(ax, result, f"{result.task}: ground forces on the {point or ', '.join(points)}\n"
+                       f"$|F_t| < \\mu F_n$ while it holds still, $|F_t| = \\mu F_n$ while it slides ($\\mu$ = {mu:g})")
+    ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig

@@ -8,21 +8,21 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from viz.figures import FRAME_PERIOD, _frames, _stick
+from viz.figures import _frames, _stick, bearing
 
 
 def _strip(ax, result, idx, spacing: float, lw: float) -> None:
-    """The postures at nodes ``idx`` side by side, ``spacing`` m apart, the contacts circled."""
-    active = [result.point_names.index(n) for n in result.active]
-    for j, i in enumerate(idx):
-        _stick(ax, result.points[i], j * spacing, "tab:blue", contacts=active)
+    """The postures at nodes ``idx`` side by side, ``spacing`` m apart, the contacts that bear
+    weight circled (:func:`viz.figures.bearing`)."""
+    for j, (i, touching) in enumerate(zip(idx, bearing(result, idx))):
+        _stick(ax, result.points[i], j * spacing, "tab:blue", contacts=touching)
     ax.axhline(0.0, color="0.3", lw=lw)
     ax.set_aspect("equal")
     ax.set_xticks([])
 
 
 def _poses(ax, result, frames: int = 5) -> None:
-    """A motion in one small axes: ``frames`` postures side by side, the contacts circled."""
+    """A motion in one small axes: ``frames`` postures side by side, the bearing contacts circled."""
     idx = np.linspace(0, len(result.t) - 1, frames).round().astype(int)
     _strip(ax, result, idx, max(1.2, np.ptp(result.points[:, 0, :]) + 0.2), lw=0.8)
     ax.set_yticks([])
@@ -79,11 +79,13 @@ def front(f, methods, on_front, supported=None, labels=("f_a", "f_b"), insets=No
     return fig
 
 
-def optima(results, labels=None, period: float = FRAME_PERIOD):
-    """Distinct optima side by side: one row of stick figures (every ``period`` s) per Result."""
+def optima(results, labels=None, period: float | None = None):
+    """Distinct optima side by side: one row of stick figures per Result, spaced as the filmstrip's
+    (:func:`viz.figures._frames`: about ``period`` s apart, by default 0.71 s), the contacts that
+    bear weight circled."""
     results = list(results)
     labels = labels or [f"optimum {k + 1}" for k in range(len(results))]
-    frames = [_frames(r, period) for r in results]
+    frames = [_frames(r, period)[0] for r in results]
     width = max(len(fr) for fr in frames)
     fig, axes = plt.subplots(len(results), 1, figsize=(1.4 * width + 1, 2.2 * len(results)), squeeze=False)
     for ax, result, fr, label in zip(axes[:, 0], results, frames, labels):

@@ -67,12 +67,17 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _weight(value) -> str:
+    return f"({', '.join(f'{x:g}' for x in value)})" if isinstance(value, tuple) else f"{value:g}"
+
+
 def _tasks(args: argparse.Namespace) -> int:
     from ocp.humanoid import BENCHMARKS
 
     for name, (start, goal, contacts, w) in BENCHMARKS.items():
-        print(f"{name:<20s} {start} -> {goal}; contacts {', '.join(contacts)}; "
-              f"W_u {w.u}, W_qd {w.qd:g}, W_qdd {w.qdd:g}, W_H {w.hand:g}")
+        # Under the cost terms' names, which solve(weights=...) and `getup sweep --grid` take.
+        weights = ", ".join(f"{term} {_weight(value)}" for term, value in w.as_mapping().items())
+        print(f"{name:<20s} {start} -> {goal}; contacts {', '.join(contacts)}; weights {weights}")
     return 0
 
 
@@ -327,7 +332,8 @@ def main(argv: list[str] | None = None) -> int:
     verbosity.add_argument("--verbose", dest="verbose", action="store_true", default=None, help="print Ipopt's iterations")
     verbosity.add_argument("--quiet", dest="verbose", action="store_false", help="print only the summary")
     solve.add_argument("--out", type=_folder, required=True,
-                       help="output folder (replaced as a whole when everything is written)")
+                       help="output folder; its outputs are replaced together once everything is written, "
+                            "your own files in it are kept")
     solve.add_argument("--no-figures", dest="figures", action="store_false",
                        help="write only the Result, not its figures and animation")
     solve.set_defaults(run=_solve)
@@ -368,7 +374,8 @@ def main(argv: list[str] | None = None) -> int:
                      help="a force (FX, FY in N) at a link's centre of mass (shank, thigh, trunk, upper_arm, forearm) "
                           "from T0 for DT seconds")
     mpc.add_argument("--out", type=_folder, required=True,
-                     help="output folder: plan/, closed_loop/, open_loop/ (saved Results), figures, animation.html")
+                     help="output folder: plan/, closed_loop/, open_loop/ (saved Results), figures, animation.html; "
+                          "they are replaced together once everything is written, your own files in it are kept")
     mpc.add_argument("--backend", choices=("closed_form", "pinocchio"), default="pinocchio")
     mpc.add_argument("--N", type=_positive_int, default=200,
                      help="intervals of the plan (default 200: the re-plan's period is T / N)")

@@ -236,6 +236,10 @@ class Result:
         except TypeError as err:
             raise ValueError(f"corrupt Result: a phase in {source} is malformed ({err})") from None
         meta["point_names"], meta["active"] = tuple(meta["point_names"]), tuple(meta["active"])
+        for name in meta["active"]:  # drawing and validation look each one up among the points
+            if name not in meta["point_names"]:
+                raise ValueError(f"corrupt Result: {source}: active point {name!r} is not one of the Result's "
+                                 f"points ({', '.join(map(str, meta['point_names']))})")
         if meta.get("definition") is not None:
             from ocp.tasks import Task
 

@@ -29,9 +29,10 @@ FIGURE_FILES = frozenset({"filmstrip.png", "states_inputs.png", "heel.png", "han
                           "fidelity.png", "animation.html"})
 OUTPUT_FILES = RESULT_FILES | FIGURE_FILES
 
-_REASONS = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded", errno.EFBIG: "file-size limit",
-            errno.EACCES: "permission denied", errno.EPERM: "permission denied", errno.EROFS: "read-only file system",
-            errno.ENOTDIR: "a parent is a file, not a folder", errno.EEXIST: "a file is in the way"}
+_REASONS = {errno.ENOSPC: "no space left on device", errno.EDQUOT: "disk quota exceeded",
+            errno.EFBIG: "file-size limit", errno.EACCES: "permission denied", errno.EPERM: "permission denied",
+            errno.EROFS: "read-only file system", errno.ENOTDIR: "a parent is a file, not a folder",
+            errno.EEXIST: "a file is in the way"}
 
 
 class OutputError(OSError):
@@ -111,21 +112,30 @@ def write_atomic(path, data: bytes | str) -> Path:
 def staged(directory, replaces=OUTPUT_FILES):
     """Write the folder ``directory`` as a whole: yields an empty staging folder to write into.
 
-    On enter the target is checked (an OutputError if it cannot be written: call this before any
-    expensive work) and locked against other processes. On normal exit the files of the old
-    target whose names are not in ``replaces`` are carried over (a user's own files survive) and
-    the staging folder takes the target's place in one atomic rename. On an exception the target
-    is left exactly as it was. Nested use on the yielded folder works (it is another path).
+    On enter the target is locked against other processes and checked by really writing into it
+    and beside it (an OutputError if it cannot be written: call this before any expensive work).
+    On normal exit the files of the old target whose names are not in ``replaces`` are carried
+    over (a user's own files survive), the staging folder takes the target's mode and then its
+    place in one atomic rename. On an exception the target is left exactly as it was. Nested use
+    on the yielded folder works (it is another path). Every OutputError, also those raised in the
+    body, names ``directory`` as the caller gave it, never the staging folder.
     """
     target = _check_target(directory)
     lock = _lock(target, directory)
     try:
+        _check_writable(target, directory)
         _remove_leftovers(target.parent, target.name)
-        stage = _make_stage(target)
+        stage = _make_stage(target, directory)  # the real try of the parent, which the swap writes
         try:
-            yield stage
-            _carry_over(target, stage, set(replaces))
-            _swap(stage, target)  # the one step that changes the target, atomic
+            try:
+                yield stage
+            except OutputError as err:  # the caller knows the folder it asked for, not the stage
+                if err.strerror:
+                    err.strerror = err.strerror.replace(str(stage), str(directory))
+                raise
+            _carry_over(target, stage, set(replaces), directory)
+            _keep_mode(target, stage, directory)
+            _swap(stage, target, directory)  # the one step that changes the target, atomic
         except BaseException:
             shutil.rmtree(stage, ignore_errors=True)
             raise
@@ -153,6 +163,27 @@ def _check_target(directory) -> Path:
     return target
 
 
+def _in_parent(shown, target: Path, err: OSError) -> OutputError:
+    """A write beside the target failed: the error names the target as given and the folder."""
+    reason = _REASONS.get(err.errno, err.strerror or str(err))
+    return OutputError(err.errno, f"{shown}: {reason} (in its parent folder {target.parent})")
+
+
+def _check_writable(target: Path, shown) -> None:
+    """Create and remove a file in an existing target: os.access answers for the real uid and its
+    permission bits, not for this process's capabilities, so only a real write tells."""
+    if not target.is_dir():
+        return
+    probe = target / f".getup-probe.{secrets.token_hex(8)}.tmp"  # a temp name: never carried over
+    try:
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+        os.unlink(probe)
+    except OSError as err:
+        with contextlib.suppress(OSError):
+            os.unlink(probe)
+        raise OutputError.from_oserror(shown, err) from err
+
+
 def _lock(target: Path, shown) -> tuple[int, Path]:
     """An exclusive flock on ``.<name>.lock`` beside the target, or an OutputError naming its holder."""
     path = target.with_name(f".{target.name}.lock")
@@ -160,7 +191,7 @@ def _lock(target: Path, shown) -> tuple[int, Path]:
         try:
             fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
         except OSError as err:  # the parent is not writable: found before any work is done
-            raise OutputError.from_oserror(target.parent, err) from err
+            raise _in_parent(shown, target, err) from err
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -173,8 +204,12 @@ def _lock(target: Path, shown) -> tuple[int, Path]:
             if os.path.samestat(os.stat(path), os.fstat(fd)):
                 break
         os.close(fd)
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    except OSError as err:  # a full disk: refused before any work, and no empty lock file left
+        _unlock((fd, path))
+        raise OutputError.from_oserror(shown, err) from err
     return fd, path
 
 
@@ -201,16 +236,22 @@ def _remove_leftovers(parent: Path, name: str) -> None:
             _remove_leftovers(parent, entry)
 
 
-def _make_stage(target: Path) -> Path:
+def _make_stage(target: Path, shown) -> Path:
     stage = target.with_name(_stage_prefix(target.name) + secrets.token_hex(8))
     try:
-        os.mkdir(stage, 0o777)  # umask applies, as for a folder made by mkdir
-        if target.is_dir():
-            os.chmod(stage, target.stat().st_mode & 0o7777)  # the folder keeps its permissions
+        os.mkdir(stage, 0o777)  # umask applies, as for a folder made by mkdir; writable until the swap
     except OSError as err:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise OutputError.from_oserror(target.parent, err) from err
+        raise _in_parent(shown, target, err) from err
     return stage
+
+
+def _keep_mode(target: Path, stage: Path, shown) -> None:
+    """Give the written stage the old target's permissions (a read-only folder stays read-only)."""
+    try:
+        if target.is_dir():
+            os.chmod(stage, target.stat().st_mode & 0o7777)
+    except OSError as err:
+        raise OutputError.from_oserror(shown, err) from err
 
 
 def _link_or_copy(src, dst) -> None:
@@ -220,7 +261,7 @@ def _link_or_copy(src, dst) -> None:
         shutil.copy2(src, dst, follow_symlinks=False)
 
 
-def _carry_over(target: Path, stage: Path, replaces: set[str]) -> None:
+def _carry_over(target: Path, stage: Path, replaces: set[str], shown) -> None:
     """Put into ``stage`` what the target has and the new output does not replace."""
     if not target.is_dir():
         return
@@ -234,7 +275,7 @@ def _carry_over(target: Path, stage: Path, replaces: set[str]) -> None:
             else:
                 _link_or_copy(entry.path, dst)
     except OSError as err:
-        raise OutputError.from_oserror(target, err) from err
+        raise OutputError.from_oserror(shown, err) from err
 
 
 _RENAME_EXCHANGE = 2  # linux/fs.h
@@ -255,7 +296,7 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(code, os.strerror(code), str(b))
 
 
-def _swap(stage: Path, target: Path) -> None:
+def _swap(stage: Path, target: Path, shown) -> None:
     """Put ``stage`` at ``target``; afterwards ``stage`` holds the old target (if there was one)."""
     try:
         if not os.path.lexists(target):
@@ -275,7 +316,7 @@ def _swap(stage: Path, target: Path) -> None:
                 os.rename(aside, stage)
         _fsync_dir(target.parent)
     except OSError as err:
-        raise OutputError.from_oserror(target, err) from err
+        raise OutputError.from_oserror(shown, err) from err
 
 
 def _fsync_dir(path: Path) -> None:

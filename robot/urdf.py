@@ -564,7 +564,8 @@ def _joint_axis(joint) -> tuple[str, np.ndarray]:
         return "prismatic", np.eye(3)["XYZ".index(kind[-1])]
     if kind in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"):
         axis = np.asarray(joint.extract().axis, dtype=float).ravel()
-        return ("revolute" if "Revolute" in kind else "prismatic"), axis / np.linalg.norm(axis)
+        norm = np.linalg.norm(axis)  # zero for <axis xyz="0 0 0">: check_planar_chain names the joint
+        return ("revolute" if "Revolute" in kind else "prismatic"), (axis / norm if norm > 0 else axis)
     return kind, np.zeros(3)
 
 
@@ -593,6 +594,9 @@ def check_planar_chain(model, source: str = "URDF") -> PlanarChain:
                 f"{source} is not a planar serial chain: joint '{name}' ({joint.shortname()}, nq={joint.nq}, "
                 f"nv={joint.nv}) is neither revolute, continuous nor prismatic"
             )
+        if not np.any(local_axis):
+            raise ValueError(f"{source}: joint '{name}' has a zero axis (<axis xyz=\"0 0 0\"/>); give the "
+                             "direction it turns about or slides along")
         if model.parents[j] != j - 1:
             raise ValueError(
                 f"{source} is not a serial chain: it branches at joint '{name}', which hangs from "

@@ -1,6 +1,12 @@
-"""Shared test setup: a seeded generator, both backends of the humanoid, and reference URDFs."""
+"""Shared test setup: a seeded generator, both backends of the humanoid, reference URDFs, and a
+disk to fill."""
 
 from __future__ import annotations
+
+import errno
+import os
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -42,3 +48,55 @@ def pendulum(double_pendulum_urdf):
                 costs=Weights(u=(1.0, 1.0), qd=0.01, qdd=0.01).terms(), N=30, T=2.0, ground=False,
                 q_lower=(-2 * np.pi, -2 * np.pi), q_upper=(2 * np.pi, 2 * np.pi))
     return model, task
+
+
+class SmallDisk:
+    """A tmpfs of its own at ``path``, to fill up."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def fill(self, pages_left: int = 0) -> None:
+        """(Re)write ``path / "filler"`` until the disk is full, then free exactly ``pages_left`` pages."""
+        (self.path / "filler").unlink(missing_ok=True)
+        block = os.statvfs(self.path).f_bsize
+        spare = self.path / "spare"
+        spare.write_bytes(b"\0" * block * pages_left)
+        with open(self.path / "filler", "wb", buffering=0) as filler:
+            with pytest.raises(OSError) as full:
+                while True:
+                    filler.write(b"\0" * block)
+        assert full.value.errno == errno.ENOSPC
+        spare.unlink()
+        assert os.statvfs(self.path).f_bavail == pages_left
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 256 KiB tmpfs mounted for the test (root only), unmounted afterwards."""
+    if shutil.which("mount") is None:
+        pytest.skip("a full disk is a tmpfs of its own, and there is no mount command to mount one")
+    path = tmp_path / "disk"
+    path.mkdir()
+    mount = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "getup-test", str(path)],
+                           capture_output=True, text=True)
+    if mount.returncode != 0:
+        pytest.skip("a full disk is a tmpfs of its own, and mounting one needs root (CAP_SYS_ADMIN): "
+                    f"{(mount.stderr or mount.stdout).strip()}")
+    try:
+        yield SmallDisk(path)
+    finally:
+        subprocess.run(["umount", "--lazy", str(path)], check=True)  # even if a failed test left a file open
+
+
+@pytest.fixture
+def unprivileged() -> list[str]:
+    """A command prefix that runs a child without the power to write what its mode forbids: as
+    root, setpriv drops CAP_DAC_OVERRIDE (and CAP_DAC_READ_SEARCH); as anyone else, nothing."""
+    if os.geteuid() != 0:
+        return []
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        pytest.skip("as root, running a child without CAP_DAC_OVERRIDE needs setpriv (util-linux)")
+    caps = "-dac_override,-dac_read_search"
+    return [setpriv, f"--bounding-set={caps}", f"--inh-caps={caps}", "--"]

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import ast
+import json
 import os
+import re
 import resource
 import shutil
 import signal
@@ -16,9 +19,9 @@ from ocp.storage import staged
 QUICK = ("standing_to_supine", "--N", "15")  # a few seconds once its derivatives are compiled
 
 
-def run(*args, **kwargs):
-    return subprocess.run([sys.executable, "-m", "ocp.cli", *args], capture_output=True, text=True, timeout=300,
-                          **kwargs)
+def run(*args, prefix=(), **kwargs):
+    return subprocess.run([*prefix, sys.executable, "-m", "ocp.cli", *args], capture_output=True, text=True,
+                          timeout=300, **kwargs)
 
 
 def snapshot(folder) -> dict[str, bytes]:
@@ -51,6 +54,24 @@ def older(tmp_path):
     for name in ("result.json", "result.npz", "animation.html", "notes.txt"):
         (folder / name).write_text(f"old {name}")
     return folder
+
+
+def test_tasks_prints_the_weights_under_the_names_solve_and_sweep_take():
+    from ocp.humanoid import humanoid_task
+    from ocp.sweeps import parse_grid
+
+    out = run("tasks")
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert len(lines) == 4
+    for line in lines:
+        name, weights = line.split()[0], line.split("; weights ")[1]
+        printed = {term: ast.literal_eval(value) for term, value in re.findall(r"(\w+) (\([^)]*\)|[^,]+)", weights)}
+        assert list(printed) == ["L_u", "L_qd", "L_qdd", "L_yH"]
+        assert set(parse_grid([f"{term}=1" for term in printed])) == set(printed)  # names a grid sweeps
+        task = humanoid_task(name)
+        task.with_weights(printed)  # names weights= takes (an unknown one raises)
+        assert {t.name: t.weight for t in task.costs} == printed  # under each name, that term's weight
 
 
 # -- bad input: exit 2, naming the argument ------------------------------------------------------
@@ -95,16 +116,66 @@ def test_out_that_is_a_file_or_under_a_file_is_refused_before_solving(tmp_path):
     assert file.read_text() == "x" and os.listdir(tmp_path) == ["file"]
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_out_that_is_not_writable_is_refused_before_solving(tmp_path):
+def test_out_in_a_read_only_folder_is_refused_before_solving(tmp_path, unprivileged):
     parent = tmp_path / "ro"
     parent.mkdir()
     parent.chmod(0o555)
     try:
-        out = run("solve", "standing_to_supine", "--verbose", "--out", str(parent / "out"))
-        refused_before_solving(out, f"{parent}: permission denied")
+        out = run("solve", "standing_to_supine", "--verbose", "--out", str(parent / "out"), prefix=unprivileged)
+        refused_before_solving(out, f"{parent / 'out'}: permission denied (in its parent folder "
+                                    f"{os.path.realpath(parent)})")
     finally:
         parent.chmod(0o755)
+    assert os.listdir(parent) == []
+
+
+def test_out_that_is_read_only_is_refused_before_solving_naming_it_as_given(older, unprivileged):
+    before = snapshot(older)
+    older.chmod(0o555)  # its files are writable, the folder is not
+    try:
+        out = run("solve", "standing_to_supine", "--verbose", "--out", "good", prefix=unprivileged, cwd=older.parent)
+        refused_before_solving(out, "good: permission denied")
+    finally:
+        older.chmod(0o755)
+    assert snapshot(older) == before
+    assert sorted(os.listdir(older.parent)) == ["good"]  # no lock file, no staging folder
+
+
+@pytest.mark.solve
+def test_a_full_disk_is_refused_before_any_work_and_leaves_nothing(saved, small_disk):
+    out = small_disk.path / "out"
+    out.mkdir()
+    for name in ("result.json", "result.npz", "notes.txt"):
+        shutil.copy2(saved / name, out)
+    small_disk.fill()
+    before = snapshot(out)
+    refused_before_solving(run("solve", "standing_to_supine", "--verbose", "--out", str(out)),
+                           f"{out}: no space left on device")
+    plotted = run("plot", str(out))
+    assert plotted.returncode == 3, plotted.stderr
+    assert plotted.stderr == f"getup plot: could not write output: {out}: no space left on device\n"
+    assert sorted(os.listdir(small_disk.path)) == ["filler", "out"]  # no lock file, no staging folder
+    assert snapshot(out) == before
+
+
+@pytest.mark.solve
+def test_a_disk_that_fills_while_writing_exits_3_naming_out(saved, small_disk):
+    out = small_disk.path / "out"
+    out.mkdir()
+    for name in ("result.json", "result.npz", "notes.txt"):
+        shutil.copy2(saved / name, out)
+    before = snapshot(out)
+    small_disk.fill(pages_left=1)  # the lock file's pid fits, a figure does not
+    plotted = run("plot", str(out))
+    assert plotted.returncode == 3, plotted.stderr
+    assert re.fullmatch(rf"getup plot: could not write output: {out}/\w+\.png: no space left on device\n",
+                        plotted.stderr), plotted.stderr
+    small_disk.fill(pages_left=2)  # and the lock of Result.save's own staging: its result.npz does not
+    solved = run("solve", *QUICK, "--quiet", "--out", str(out))
+    assert solved.returncode == 3, solved.stderr
+    assert solved.stderr == f"getup solve: could not write output: {out}/result.npz: no space left on device\n"
+    assert sorted(os.listdir(small_disk.path)) == ["filler", "out"]
+    assert snapshot(out) == before
 
 
 def test_a_folder_another_process_is_writing_is_refused_before_solving(older):
@@ -116,6 +187,22 @@ def test_a_folder_another_process_is_writing_is_refused_before_solving(older):
 
 
 # -- writing -------------------------------------------------------------------------------------
+
+@pytest.mark.solve
+def test_a_read_only_out_that_can_be_written_keeps_its_mode(good):
+    probe = good.parent / "probe"
+    probe.mkdir(0o555)
+    try:
+        (probe / "x").touch()
+    except PermissionError:
+        pytest.skip("only a process with CAP_DAC_OVERRIDE (root) writes into a read-only folder")
+    good.chmod(0o555)
+    try:
+        out = run("plot", str(good))
+        assert out.returncode == 0, out.stderr
+        assert good.stat().st_mode & 0o7777 == 0o555
+    finally:
+        good.chmod(0o755)
 
 @pytest.mark.solve
 def test_solve_replaces_its_outputs_and_keeps_the_users_files(saved):
@@ -165,6 +252,19 @@ def test_plot_into_the_results_own_folder_keeps_the_result_and_the_users_files(g
     out = run("plot", str(good), "--out", str(other))
     assert out.returncode == 2 and f"{other} holds another saved Result" in out.stderr
     assert snapshot(other) == after
+
+
+@pytest.mark.solve
+def test_plot_names_an_active_point_the_result_does_not_have(good):
+    meta = json.loads((good / "result.json").read_text())
+    meta["active"] = [*meta["active"], "foo"]
+    (good / "result.json").write_text(json.dumps(meta))
+    before = snapshot(good)
+    out = run("plot", str(good))
+    assert out.returncode == 2, out.stderr
+    assert out.stderr == (f"getup plot: error: corrupt Result: {good / 'result.json'}: active point 'foo' is not "
+                          f"one of the Result's points ({', '.join(meta['point_names'])})\n")
+    assert snapshot(good) == before
 
 
 # -- a failed solve says so ----------------------------------------------------------------------

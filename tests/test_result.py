@@ -68,6 +68,8 @@ def test_a_result_of_the_older_schema_loads_and_redraws(result, tmp_path):
     (lambda m: m.update(colour="red"), r"unknown field\(s\) \['colour'\]"),
     (lambda m: m.update(schema=9), "has result schema 9"),
     (lambda m: m["phases"][0].update(extra=1), "a phase in .* is malformed"),
+    (lambda m: m.update(active=[*m["active"], "foo"]),
+     r"result\.json: active point 'foo' is not one of the Result's points \(\w+(, \w+)+\)$"),
 ])
 def test_a_damaged_json_names_the_field(result, tmp_path, damage, message):
     result.save(tmp_path)

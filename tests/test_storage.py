@@ -7,6 +7,7 @@ import json
 import math
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -30,9 +31,22 @@ PRELUDE = textwrap.dedent(f"""
 """)
 
 
-def child(code: str, *args, **kwargs) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", PRELUDE + textwrap.dedent(code), *map(str, args)],
+def child(code: str, *args, prefix=(), **kwargs) -> subprocess.Popen:
+    return subprocess.Popen([*prefix, sys.executable, "-c", PRELUDE + textwrap.dedent(code), *map(str, args)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+# A child that stages sys.argv[1] and prints the OutputError, if any (exit 3), or "written".
+STAGE = textwrap.dedent("""
+    try:
+        with storage.staged(sys.argv[1]) as stage:
+            with storage.staged(stage, replaces=storage.RESULT_FILES) as inner:  # as Result.save does
+                storage.write_atomic(inner / "result.npz", b"x" * 100_000)
+    except storage.OutputError as err:
+        print(err)
+        sys.exit(3)
+    print("written")
+""")
 
 
 def strict_loads(text: str):
@@ -101,7 +115,7 @@ def test_disk_full_leaves_the_old_file_and_names_the_reason(tmp_path, monkeypatc
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     monkeypatch.setattr(storage.os, "fsync", full)
-    with pytest.raises(OutputError, match=r"result\.json: disk full") as caught:
+    with pytest.raises(OutputError, match=r"result\.json: no space left on device") as caught:
         write_atomic(path, "new" * 1000)
     assert caught.value.errno == errno.ENOSPC
     assert path.read_text() == "old" and os.listdir(tmp_path) == ["result.json"]
@@ -201,17 +215,78 @@ def test_targets_that_cannot_be_written_are_refused_on_enter(tmp_path):
     assert file.read_text() == "x" and os.listdir(tmp_path) == ["file"]
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_a_read_only_parent_is_refused_on_enter(tmp_path):
+def test_a_read_only_parent_is_refused_on_enter(tmp_path, unprivileged):
     parent = tmp_path / "ro"
     parent.mkdir()
     parent.chmod(0o555)
     try:
-        with pytest.raises(OutputError, match="permission denied"):
-            with staged(parent / "out"):
-                pytest.fail("entered")
+        proc = child(STAGE, "ro/out", cwd=tmp_path, prefix=unprivileged)
+        out, err = proc.communicate(timeout=60)
     finally:
         parent.chmod(0o755)
+    assert proc.returncode == 3, err
+    assert out == f"ro/out: permission denied (in its parent folder {os.path.realpath(parent)})\n"
+    assert os.listdir(parent) == []
+
+
+def test_a_read_only_target_is_refused_on_enter_naming_it_as_given(tmp_path, unprivileged):
+    # Its files are writable, but the folder is not: neither the swap nor removing it would work.
+    target = tmp_path / "out"
+    target.mkdir()
+    (target / "result.npz").write_text("old")
+    target.chmod(0o555)
+    try:
+        proc = child(STAGE, "out", cwd=tmp_path, prefix=unprivileged)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        target.chmod(0o755)
+    assert proc.returncode == 3, err
+    assert out == "out: permission denied\n"  # not the staging folder, and before anything is written
+    assert os.listdir(tmp_path) == ["out"] and snapshot(target) == {"result.npz": b"old"}
+
+
+def test_a_read_only_target_that_can_be_written_keeps_its_mode(old):
+    probe = old.parent / "probe"
+    probe.mkdir(0o555)
+    try:
+        (probe / "x").touch()
+    except PermissionError:
+        pytest.skip("only a process with CAP_DAC_OVERRIDE (root) writes into a read-only folder")
+    old.chmod(0o555)
+    with staged(old) as stage:
+        assert stage.stat().st_mode & 0o200  # the stage is writable while it is written ...
+        with staged(stage, replaces=storage.RESULT_FILES) as inner:
+            assert inner.stat().st_mode & 0o200
+            (inner / "result.json").write_text("new result")
+    assert old.stat().st_mode & 0o7777 == 0o555  # ... and has the old folder's mode once swapped in
+    old.chmod(0o755)
+    assert snapshot(old) == {"result.json": b"new result", "notes.txt": b"mine", "mine/data.csv": b"1,2"}
+
+
+def test_write_errors_name_the_folder_as_given_never_a_staging_folder(tmp_path):
+    # Python ignores SIGXFSZ: a write past the limit fails with EFBIG.
+    limit = "import resource; resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))\n"
+    proc = child(limit + STAGE, "out", cwd=tmp_path)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 3, err
+    assert out == "out/result.npz: file-size limit\n"
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_full_disk_is_refused_on_enter_and_leaves_nothing(small_disk, old):
+    target = Path(shutil.copytree(old, small_disk.path / "out"))
+    before = snapshot(target)
+    small_disk.fill()
+    with pytest.raises(OutputError, match=rf"^{target}: no space left on device$") as caught:
+        with staged(target):  # the lock file's pid is the first thing written
+            pytest.fail("entered")
+    assert caught.value.errno == errno.ENOSPC
+    small_disk.fill(pages_left=1)  # the lock's pid fits, the output does not
+    with pytest.raises(OutputError, match=rf"^{target}/result\.json: no space left on device$"):
+        with staged(target) as stage:
+            write_atomic(stage / "result.json", "new result" * 1000)
+    assert sorted(os.listdir(small_disk.path)) == ["filler", "out"]  # no lock file or staging folder
+    assert snapshot(target) == before
 
 
 def test_without_rename_exchange_two_renames_and_a_warning(old, monkeypatch):

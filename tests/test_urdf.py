@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -186,6 +187,20 @@ def test_a_urdf_with_a_byte_order_mark_loads(tmp_path):
 def test_not_a_planar_serial_chain(tmp_path, change, message):
     with pytest.raises(ValueError, match=message):
         robot.load_urdf(write_chain(tmp_path, **change))
+
+
+@pytest.mark.parametrize("change, joint", [
+    ({"axis1": "0 0 0"}, "j1"),
+    ({"axis1": "0 0 0", "type1": "prismatic"}, "j1"),
+    ({"axis1": "0 0 0", "type1": "continuous"}, "j1"),
+    ({"axis2": "0 0 0"}, "j2"),
+])
+def test_a_zero_axis_is_named_without_a_warning(tmp_path, change, joint):
+    message = rf"chain\.urdf: joint '{joint}' has a zero axis \(<axis xyz=\"0 0 0\"/>\)"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no division by the zero length on the way
+        with pytest.raises(ValueError, match=message):
+            robot.load_urdf(write_chain(tmp_path, **change))
 
 
 def test_unknown_point(tmp_path):

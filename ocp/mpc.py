@@ -25,8 +25,12 @@ Modes (``mode``):
   from the shifted previous point: the NLP's own compiled gradient and constraint Jacobian
   (``BlockNLP``'s Functions, the ones Ipopt gets) at that point, one QP in the step solved by
   ``ca.conic`` (``qpsol``), the full step taken and the QP's multipliers kept as the next
-  point's. A QP that fails is recorded with its status and ends the run (its torques are never
-  applied). Its Hessian (``hessian``, see :class:`RealTimeIteration`):
+  point's. A QP that fails (or stops at its iteration limit) is never applied; the period falls
+  back, in the order of ``fallbacks`` (``FALLBACKS``): the same QP with the damping 10 and 100
+  times larger ("damping"), one Ipopt re-plan warm-started from the shifted previous point
+  ("ipopt"), the shifted previous plan's torques ("previous"). Each period records which it
+  took, and the report counts them; only when every fallback fails does the run end. Its
+  Hessian (``hessian``, see :class:`RealTimeIteration`):
 
   - "cost" (default): the cost's own Hessian, the constraints' curvature dropped, each stage's
     piece made positive semi-definite and the states and torques damped by ``damping`` (a
@@ -74,6 +78,9 @@ QPSOL_OPTIONS = {"proxqp": {"proxqp": {"eps_abs": 1e-6, "max_iter": 10000}},
                  "osqp": {"osqp": {"eps_abs": 3e-3, "eps_rel": 3e-3, "alpha": 1.8, "max_iter": 20000, "verbose": False,
                                    "polish": False}}}
 HESSIANS = ("cost", "exact")
+#: What an RTI period does when its QP fails, in order (see the module).
+FALLBACKS = ("damping", "ipopt", "previous")
+DAMPING_RETRIES = (10.0, 100.0)  # the damping's factors tried by the "damping" fallback
 #: The cost Hessian's damping on the states and torques (one number against a cost whose
 #: curvature reaches 3e3; the torques' own curvature is their weight): benchmarks/mpc.py
 #: --dampings compares values.
@@ -135,14 +142,20 @@ class Replanner:
         (None: ``QPSOL_OPTIONS``).
     hessian, damping
         The RTI's Hessian, "cost" or "exact", and the cost Hessian's damping (:class:`RealTimeIteration`).
+    fallbacks
+        What an RTI period whose QP fails does instead, in order (``FALLBACKS``; see the module).
     """
 
     def __init__(self, plan: Result, model, horizon: int | None = None, min_intervals: int = MIN_INTERVALS,
                  contacts: str | None = None, inactive: str | None = None, log=None, mode: str = "ipopt",
                  qpsol: str | None = None, qpsol_options: dict | None = None, hessian: str = "cost",
-                 damping: float = DAMPING):
+                 damping: float = DAMPING, fallbacks: tuple[str, ...] = FALLBACKS):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        unknown = [f for f in fallbacks if f not in FALLBACKS]
+        if unknown or isinstance(fallbacks, str):
+            raise ValueError(f"fallbacks must be a tuple of {', '.join(FALLBACKS)}, got {fallbacks!r}")
+        self.fallbacks = tuple(fallbacks)
         if mode == "rti":  # named before anything is built
             rti_qpsol(qpsol, hessian, damping)
         self.mode = mode
@@ -194,9 +207,10 @@ class Replanner:
         aim["clock"] = (k / self.N, self.horizon / self.N)
         aim["q_lower"], aim["q_upper"] = np.minimum(self.lower, q), np.maximum(self.upper, q)
         t0 = time.perf_counter()
+        fallback = None
         if self.rti is not None and self.previous is not None:
             solver = "rti"
-            u, status, iterations, success, failure = self._step(q, v, aim, k)
+            u, status, iterations, success, failure, fallback = self._step(q, v, aim, k)
         else:  # Ipopt, or the RTI's first period: a converged point to iterate from
             solver = "ipopt"
             result = self._solve(q, v, aim, k)
@@ -207,10 +221,11 @@ class Replanner:
                              "success": bool(success), "solver": solver,
                              "bound_excess": float(max(excess.max(), 0.0))})
         if solver == "rti":
-            self.records[-1]["qp_time"] = self.qp_time
+            self.records[-1].update(qp_time=self.qp_time, fallback=fallback, qp_status=self.qp_status)
         if self.log:
+            how = f"  (QP {self.qp_status}; fallback: {fallback})" if fallback else ""
             self.log(f"period {k:3d}  t = {t:5.2f} s  {solver:5s} {iterations:3d} it  {1000 * elapsed:6.1f} ms  "
-                     f"{status}")
+                     f"{status}{how}")
         if not success:  # never apply the torques of a failed re-plan
             raise simulate.Violation(t, f"the re-plan failed: {failure}")
         return np.asarray(u, dtype=float)
@@ -232,15 +247,39 @@ class Replanner:
         return {"p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
 
     def _step(self, q, v, aim, k):
-        """One RTI period: an SQP step from the shifted previous point; (u, status, 1, success, failure)."""
+        """One RTI period: an SQP step from the shifted previous point, or its fallbacks if the QP
+        fails; (u, status, iterations, success, failure, fallback taken or None)."""
         nlp = self.problem.nlp(False)
         point = shift(nlp, self.previous)
-        step = self.rti.step(point, **self.numbers(q, v, aim))
-        self.qp_time = step["qp_time"]
-        if not step["success"]:
-            return None, step["status"], 1, False, f"the RTI's QP failed ({self.rti.qpsol}: {step['status']})"
-        self.previous = step["iterate"]
-        return nlp.layout.unpack(step["iterate"]["x"])["u"][0], step["status"], 1, True, None
+        numbers = self.numbers(q, v, aim)
+        step = self.rti.step(point, **numbers)
+        self.qp_time, self.qp_status = step["qp_time"], f"{self.rti.qpsol}: {step['status']}"
+
+        def torques(x):
+            return nlp.layout.unpack(x)["u"][0]
+
+        if step["success"]:
+            self.previous = step["iterate"]
+            return torques(step["iterate"]["x"]), step["status"], 1, True, None, None
+        qps = 1
+        for fallback in self.fallbacks:
+            if fallback == "damping" and self.rti.hessian == "cost":
+                for factor in DAMPING_RETRIES:
+                    step = self.rti.step(point, **numbers, damping=factor * self.rti.damping)
+                    self.qp_time += step["qp_time"]
+                    qps += 1
+                    if step["success"]:
+                        self.previous = step["iterate"]
+                        return torques(step["iterate"]["x"]), step["status"], qps, True, None, fallback
+            elif fallback == "ipopt":
+                result = self._solve(q, v, aim, k)  # from the shifted previous point, primal and dual
+                if result.success:
+                    return result.u[0], result.status, result.iterations, True, None, fallback
+            elif fallback == "previous":
+                self.previous = point  # the next period shifts it once more
+                return torques(point["x"]), "the shifted previous plan", 0, True, None, fallback
+        tried = f"; fallbacks {', '.join(self.fallbacks)} failed too" if self.fallbacks else ""
+        return None, step["status"], qps, False, f"the RTI's QP failed ({self.qp_status}){tried}", None
 
     def _solve(self, q, v, aim, k) -> Result:
         if self.previous is None:
@@ -269,6 +308,7 @@ class Replanner:
                 stats["damping"] = self.rti.damping
             stats["initial_solve_time"] = next((r["solve_time"] for r in self.records if r["solver"] == "ipopt"),
                                                math.nan)
+            stats["fallbacks"] = {f: sum(r.get("fallback") == f for r in self.records) for f in self.fallbacks}
         return {"mode": self.mode, "horizon": self.horizon, "min_intervals": self.min_intervals, "period": self.dt,
                 "periods": self.records, **stats, "max": float(times.max()) if times.size else math.nan,
                 "failed": sum(not r["success"] for r in self.records)}
@@ -305,11 +345,10 @@ class _CostCurvature:
         n, self.n_own = block.nx, block.n_own
         index = nlp.layout.unpack(np.arange(n))
         damped = np.concatenate([index[k].ravel() for k in ("q", "v", "u")])
-        diagonal = np.zeros(n)
-        diagonal[damped] = damping
-        self.diagonal = diagonal
-        self.damped = ca.diag(ca.DM(diagonal))  # every H starts from it
-        self.stages, total = [], self.damped.sparsity()
+        self.mask = np.zeros(n)  # 1 where the damping acts
+        self.mask[damped] = 1.0
+        self.damping = damping
+        self.stages, total = [], ca.Sparsity.diag(n)
         for stage in nlp.stages:
             if not ca.depends_on(stage.c, stage.z):
                 continue
@@ -328,6 +367,10 @@ class _CostCurvature:
                 .map(stage.count), "cache": {}})
             total = total + pattern
         self.sparsity = total
+
+    def diagonal(self, damping: float | None = None) -> np.ndarray:
+        """The damping's diagonal (``damping``, or the default one, on the states and torques)."""
+        return self.mask * (self.damping if damping is None else damping)
 
     def blocks(self, x, p) -> dict[str, np.ndarray]:
         """Each stage's projected pieces, (count, nz, nz) in the order of its ``z``, by stage name."""
@@ -349,9 +392,9 @@ class _CostCurvature:
             entry["cache"] = {key: out}  # one value kept: p rarely changes
         return out
 
-    def __call__(self, x, p) -> ca.DM:
+    def __call__(self, x, p, damping: float | None = None) -> ca.DM:
         p = np.asarray(p, dtype=float)[:self.n_own]
-        H = self.damped
+        H = ca.diag(ca.DM(self.diagonal(damping)))
         for entry in self.stages:
             H = H + self._projected(entry, x, p)[1]
         return ca.DM(self.sparsity, H) if H.sparsity() != self.sparsity else H
@@ -417,8 +460,9 @@ class RealTimeIteration:
             self.solver = ca.conic("rti_qp", qpsol, {"h": sparsity, "a": jac.sparsity()},
                                    {"error_on_fail": False, **(options or {})})
 
-    def step(self, point: dict, p, lbx, ubx, lbg, ubg) -> dict:
-        """The SQP step from ``point`` ({"x", "lam_x", "lam_g"}) with the NLP's numbers.
+    def step(self, point: dict, p, lbx, ubx, lbg, ubg, damping: float | None = None) -> dict:
+        """The SQP step from ``point`` ({"x", "lam_x", "lam_g"}) with the NLP's numbers; the cost
+        Hessian damped by ``damping`` (None: its own).
 
         Returns {"success", "status", "iterate" (the new point), "step" (d), "qp_time" (s, the QP alone)}.
         """
@@ -430,11 +474,11 @@ class RealTimeIteration:
         g = np.array(g).ravel()
         t0 = time.perf_counter()
         if self.qpsol == "hpipm":
-            sol = self.solver.solve(x, p, grad, g, J, lbg, ubg, lbx - x, ubx - x)
+            sol = self.solver.solve(x, p, grad, g, J, lbg, ubg, lbx - x, ubx - x, damping=damping)
             success, status = sol["success"], sol["status"]
         else:
             if self.hessian == "cost":
-                H = self.curvature(x, p)
+                H = self.curvature(x, p, damping)
             sol = self.solver(h=H, g=grad, a=J, lba=lbg - g, uba=ubg - g, lbx=lbx - x, ubx=ubx - x,
                               x0=np.zeros(self.nx), lam_x0=point["lam_x"], lam_a0=point["lam_g"])
             stats = self.solver.stats()
@@ -460,11 +504,12 @@ class OpenLoop:
 def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon: int | None = None,
                 settle: float = SETTLE, sample: float = simulate.SAMPLE,
                 tol: float = simulate.TOL, open_loop: bool = True, log=None, mode: str = "ipopt",
-                qpsol: str | None = None, hessian: str = "cost", damping: float = DAMPING) -> dict[str, Result]:
+                qpsol: str | None = None, hessian: str = "cost", damping: float = DAMPING,
+                fallbacks: tuple[str, ...] = FALLBACKS, qpsol_options: dict | None = None) -> dict[str, Result]:
     """Simulate ``plan`` under ``push`` re-planned every period, and (``open_loop``) replayed.
 
     ``mode`` is "ipopt" (a full re-solve every period) or "rti" (one SQP step with ``qpsol`` on
-    the ``hessian``: :class:`Replanner`).
+    the ``hessian`` with ``qpsol_options``, and ``fallbacks`` where its QP fails: :class:`Replanner`).
 
     Returns {"closed_loop": Result, "open_loop": Result} of the simulated motions, each over
     the plan's T plus ``settle`` s (or until it failed); the closed loop's validation has the
@@ -482,7 +527,7 @@ def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon:
     duration = task.T + settle
     out = {}
     controller = Replanner(plan, model, horizon=horizon, log=log, mode=mode, qpsol=qpsol, hessian=hessian,
-                           damping=damping)
+                           damping=damping, fallbacks=fallbacks, qpsol_options=qpsol_options)
     if log:
         how = "Ipopt" if mode == "ipopt" else f"one SQP step, {hessian} Hessian, {controller.rti.qpsol}"
         log(f"closed loop: {task.name}, {'no push' if push is None else push.describe()}, re-planning every "
@@ -513,7 +558,10 @@ def summary(result: Result) -> str:
     if mpc and mpc["periods"]:
         text += (f"; {len(mpc['periods'])} re-plans ({mpc.get('mode', 'ipopt')}): p50 {1000 * mpc['p50']:.0f} ms, p95 {1000 * mpc['p95']:.0f} ms, "
                  f"max {1000 * mpc['max']:.0f} ms")
+        taken = {name: n for name, n in (mpc.get("fallbacks") or {}).items() if n}
+        if taken:
+            text += f"; failed QPs replaced by {', '.join(f'{n} {name}' for name, n in taken.items())}"
     return text
 
 
-__all__ = ["MODES", "OpenLoop", "RealTimeIteration", "Replanner", "closed_loop", "shift", "summary"]
+__all__ = ["FALLBACKS", "MODES", "OpenLoop", "RealTimeIteration", "Replanner", "closed_loop", "shift", "summary"]

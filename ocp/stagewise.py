@@ -27,11 +27,13 @@ import numpy as np
 
 import casadi as ca
 
-#: HPIPM's settings. "speed_abs" stops on its barrier parameter; the other modes never declared
-#: convergence on these QPs (100 iterations or their minimum step), with the stiff contact law's
-#: badly scaled rows. casadi stands 1e8 in for infinite bounds, which HPIPM then carries as
-#: boxes; 1e4 (rad, rad/s, N m: never reached by a step) let it converge in 4 to 9 iterations.
-SOLVER_OPTIONS = {"mode": "speed_abs", "iter_max": 60}
+#: HPIPM's settings. casadi stands 1e8 in for infinite bounds, which HPIPM then carries as boxes;
+#: 1e4 (rad, rad/s, N m: never reached by a step) lets its modes converge. "robust": "speed_abs"
+#: (stopping on its barrier parameter alone) stopped at its minimum step on the stiff contact
+#: law's badly scaled QPs, or not, by the rounding of the BLAS kernels the CPU gets (the tests'
+#: closed loop failed with OPENBLAS_CORETYPE=Haswell, Zen or Nehalem, passed with Prescott);
+#: "robust" took the same steps under all five.
+SOLVER_OPTIONS = {"mode": "robust", "iter_max": 100}
 INFINITY = 1e4
 
 
@@ -142,9 +144,10 @@ class StageQP:
             "N": N, "nx": [0] + [nx] * N, "nu": [nu] * N + [0], "ng": [nI] * N + [0], "inf": INFINITY,
             "error_on_fail": False, "hpipm": {**SOLVER_OPTIONS, **(options or {})}})
 
-    def solve(self, x, p, grad, g, J: ca.DM, lbg, ubg, lbx, ubx) -> dict:
+    def solve(self, x, p, grad, g, J: ca.DM, lbg, ubg, lbx, ubx, damping: float | None = None) -> dict:
         """The step d of min 1/2 d' H d + grad' d s.t. lbg - g <= J d <= ubg - g, lbx <= d <= ubx
-        (bounds on the step), H the cost Hessian at (x, p).
+        (bounds on the step), H the cost Hessian at (x, p) damped by ``damping`` (None: the
+        curvature's own).
 
         Returns {"success", "status", "x" (d), "lam_x", "lam_g"}.
         """
@@ -176,7 +179,7 @@ class StageQP:
         q += (T[:, nx:, :].transpose(0, 2, 1) @ grad[F][:, :, None])[:, :, 0]
         nodes = pieces["node"][:, self.z_of_x[:, None], self.z_of_x[None, :]] if "node" in pieces else \
             np.zeros((N + 1, nx, nx))
-        diagonal = self.curvature.diagonal
+        diagonal = self.curvature.diagonal(damping)
         Q[:, :nx, :nx] += nodes[:-1]
         Q[:, np.arange(nY), np.arange(nY)] += diagonal[Y]
         QN = nodes[-1] + np.diag(diagonal[XN])
@@ -220,17 +223,17 @@ class StageQP:
         d[F] = (T[:, nx:, :] @ d[Y][:, :, None])[:, :, 0] + t[:, nx:]
         lam_x[Y[keep]], lam_x[XN] = lam_y[yY[keep]], lam_y[self.y_of_xN]
         lam_g[self.I] = lam_a[self.row_con]
-        self._eliminated_multipliers(d, grad, Hw, nodes, JW, S, lam_x, lam_g)
+        self._eliminated_multipliers(d, grad, Hw, nodes, diagonal, JW, S, lam_x, lam_g)
         success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(d)))
         return {"success": success, "status": str(stats.get("return_status", "unknown")), "x": d,
                 "lam_x": lam_x, "lam_g": lam_g}
 
-    def _eliminated_multipliers(self, d, grad, Hw, nodes, JW, S, lam_x, lam_g) -> None:
+    def _eliminated_multipliers(self, d, grad, Hw, nodes, diagonal, JW, S, lam_x, lam_g) -> None:
         """The eliminated rows' multipliers (and the fixed start's), from stationarity of the full
         QP, H d + grad + J' lam_g + lam_x = 0, in Z_k = (x_{k+1}, f_k): backwards over the
         intervals, because x_{k+1} is also the next interval's first state. Filled in place."""
         N, nx, W = self.N, self.nx, self.W
-        r = grad + self.curvature.diagonal * d + lam_x
+        r = grad + diagonal * d + lam_x
         np.add.at(r, W, (Hw @ d[W][:, :, None])[:, :, 0])
         np.add.at(r, self.X, (nodes @ d[self.X][:, :, None])[:, :, 0])
         known = lam_g[np.arange(N)[:, None] * self.ng_interval + np.arange(self.ng_interval)[None, :]]  # E rows 0

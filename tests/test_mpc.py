@@ -135,6 +135,22 @@ def _re_plan(plan, replanner, k: int):
     return q, v, aim, solved
 
 
+@pytest.mark.solve
+def test_a_re_plan_that_holds_the_goal_is_not_overconstrained(plan, models, capfd):
+    """Near the task's end the re-plan reaches the goal at node 10 and holds it: only the angles
+    are fixed there, so casadi counts no more equalities than variables (it warned on every such
+    re-plan when the held velocities were fixed too), and the velocities come out zero all the same."""
+    replanner = mpc.Replanner(plan, models["pinocchio"])
+    q, v, aim, solved = _re_plan(plan, replanner, k=15)
+    assert aim["goal_node"] == 10
+    numbers = replanner.numbers(q, v, aim)
+    equalities = np.sum(numbers["lbx"] == numbers["ubx"]) + np.sum(numbers["lbg"] == numbers["ubg"])
+    assert equalities <= len(numbers["lbx"])
+    assert "overconstrained" not in capfd.readouterr().err
+    np.testing.assert_allclose(solved.v[10:], 0.0, atol=1e-9)
+    np.testing.assert_allclose(solved.q[10:], np.broadcast_to(plan.q[-1], solved.q[10:].shape), atol=1e-9)
+
+
 # OSQP tightened: this checks the QP's numbers, not the solver's speed.
 TIGHT_OSQP = {"osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 200000, "verbose": False, "polish": True}}
 
@@ -179,6 +195,42 @@ def test_the_rti_closed_loop_tracks_the_plan_and_recovers_from_a_small_push(plan
     assert _deviation(plan, pushed) > _deviation(plan, calm) + np.radians(1.0)
 
 
+# HPIPM stopped after one iteration: every RTI QP fails (status 1, its iteration limit).
+FAILING_QP = {"mode": "robust", "iter_max": 1}
+
+
+@pytest.mark.solve
+def test_a_failed_rti_qp_falls_back_to_an_ipopt_re_plan_and_is_counted(plan, models):
+    """Every QP fails and so does every damping retry: each period then re-plans with Ipopt from
+    the shifted previous point, the run stands all the same, and the report counts each one."""
+    run = mpc.closed_loop(plan, models["pinocchio"], horizon=10, settle=0.5, open_loop=False, mode="rti",
+                          qpsol_options=FAILING_QP)["closed_loop"]
+    assert run.success, mpc.summary(run)
+    report = run.validation["mpc"]
+    steps = report["periods"][1:]
+    assert all(p["fallback"] == "ipopt" and p["qp_status"] == "hpipm: 1" and p["iterations"] > 1 for p in steps)
+    assert report["fallbacks"] == {"damping": 0, "ipopt": len(steps), "previous": 0} and report["failed"] == 0
+    assert f"failed QPs replaced by {len(steps)} ipopt" in mpc.summary(run)
+
+
+@pytest.mark.solve
+def test_without_fallbacks_a_failed_rti_qp_ends_the_run_and_the_previous_plan_is_one(plan, models):
+    model = models["pinocchio"]
+    strict = mpc.closed_loop(plan, model, horizon=10, settle=0.5, open_loop=False, mode="rti",
+                             qpsol_options=FAILING_QP, fallbacks=())["closed_loop"]
+    failure = strict.validation["simulation"]["failure"]
+    assert not strict.success and failure["time"] == pytest.approx(plan.t[1])  # the first RTI period
+    assert "the RTI's QP failed (hpipm: 1)" in failure["what"]
+    # with the previous plan as the only fallback, each period applies the first re-plan's next torques
+    held = mpc.Replanner(plan, model, horizon=10, mode="rti", qpsol_options=FAILING_QP, fallbacks=("previous",))
+    held(0.0, plan.q[0], plan.v[0])  # the Ipopt solve to start from
+    first = held.problem.nlp(False).layout.unpack(held.previous["x"])["u"]
+    for k in (1, 2, 3):
+        np.testing.assert_array_equal(held(k * held.dt, plan.q[k], plan.v[k]), first[k])
+    assert [r.get("fallback") for r in held.records] == [None, "previous", "previous", "previous"]
+    assert held.report()["fallbacks"]["previous"] == 3 and held.report()["failed"] == 0
+
+
 @pytest.mark.solve
 def test_bad_modes_and_qp_solvers_are_named(plan, models):
     with pytest.raises(ValueError, match="mode must be one of ipopt, rti, got 'sqp'"):
@@ -191,6 +243,8 @@ def test_bad_modes_and_qp_solvers_are_named(plan, models):
         mpc.Replanner(plan, models["pinocchio"], mode="rti", damping=float("nan"))
     with pytest.raises(ValueError, match="qpsol hpipm takes the cost Hessian only"):
         mpc.Replanner(plan, models["pinocchio"], mode="rti", hessian="exact", qpsol="hpipm")
+    with pytest.raises(ValueError, match="fallbacks must be a tuple of damping, ipopt, previous, got 'ipopt'"):
+        mpc.Replanner(plan, models["pinocchio"], mode="rti", fallbacks="ipopt")
 
 
 @pytest.mark.parametrize("args, message", [(["--qpsol", "nope"], "--qpsol 'nope' is not a QP solver"),
@@ -224,6 +278,9 @@ def test_the_rti_cost_hessian_is_the_costs_made_convex_piece_by_piece(models):
     expected = np.zeros(nlp.block.nx)
     expected[np.concatenate([index[k].ravel() for k in ("q", "v", "u")])] = 0.5  # not the contact forces
     assert np.allclose(damped - convex, np.diag(expected), rtol=0, atol=1e-12)
+    # the fallback's stronger damping replaces the default on the same diagonal
+    stronger = np.array(ca.DM(mpc._CostCurvature(nlp, 0.5)(x, p, 5.0)))
+    assert np.allclose(stronger - convex, np.diag(10 * expected), rtol=0, atol=1e-12)
 
 
 DQ, DV = 1e-3, 1e-2  # rad, rad/s: the measured start's offset from the re-plan's
@@ -233,10 +290,8 @@ DQ, DV = 1e-3, 1e-2  # rad, rad/s: the measured start's offset from the re-plan'
 def test_hpipms_stage_wise_step_is_the_full_qps(plan, models):
     """From a re-plan's solution with the measured start moved (DQ, DV), HPIPM's step
     on the stage-wise QP is the step of the full QP with the same cost Hessian, solved tightly by
-    ProxQP: eliminating the next states and contact forces changes the QP's form only. (HPIPM in
-    its robust mode: its default speed_abs stops at about 2e-3 of the step, enough for the RTI.)"""
-    replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti",
-                              qpsol_options={"mode": "robust", "iter_max": 100})
+    ProxQP: eliminating the next states and contact forces changes the QP's form only."""
+    replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti")
     q, v, aim, solved = _re_plan(plan, replanner, k=5)
     moved = np.clip(q + DQ, replanner.lower, replanner.upper)
     numbers = replanner.numbers(moved, v + DV, aim)

@@ -46,7 +46,10 @@ def bounds(layout: Layout, lower, upper, start, goal, joints=("q",), start_veloc
     (nq,)) say otherwise (a re-plan from a measured, moving state; a goal on a moving plan). The
     goal is reached at the last node, or at node ``goal_node`` (1 ... N) and held from there to
     the last node (a receding horizon that has passed the task's end: the remaining nodes stay at
-    the goal, with the goal's velocity, which must then be zero).
+    the goal, with the goal's velocity, which must then be zero). Held, only the joint angles are
+    fixed after ``goal_node``: the scheme's kinematic rows then give the zero velocities, which
+    fixed as well would make equality rows of constants, more of them than variables (casadi
+    warns that such an NLP is overconstrained).
     """
     N = layout.sizes["q"][0] - 1
     lo = {b.name: np.full(b.shape, -np.inf) for b in layout.blocks}
@@ -66,7 +69,7 @@ def bounds(layout: Layout, lower, upper, start, goal, joints=("q",), start_veloc
     lo["q"][0] = hi["q"][0] = start
     lo["q"][end:] = hi["q"][end:] = goal
     for arr in (lo, hi):
-        arr["v"][0], arr["v"][end:] = v0, v1
+        arr["v"][0], arr["v"][end] = v0, v1
     return layout.pack(lo), layout.pack(hi)
 
 

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from ocp.storage import FIGURE_FILES, RESULT_FILES, OutputError, staged
+from robot import BACKENDS, DEFAULT_BACKEND
 
 DID_NOT_CONVERGE, BAD_INPUT, CANNOT_WRITE, INTERRUPTED = 1, 2, 3, 130
 
@@ -304,7 +305,8 @@ def main(argv: list[str] | None = None) -> int:
 
     solve = sub.add_parser("solve", help="solve a task and write its Result")
     solve.add_argument("task", help="task name (see `getup tasks`)")
-    solve.add_argument("--backend", choices=("closed_form", "pinocchio", "lagrange"), default="closed_form")
+    solve.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
+                       help=f"the dynamics: {', '.join(BACKENDS)} (default {DEFAULT_BACKEND})")
     solve.add_argument("--contacts", choices=("embedded", "augmented"), default="augmented")
     solve.add_argument("--inactive", choices=("minimal", "all", "guard"), default="minimal",
                        help="non-active points: ignore (M1), give them forces (M2) or keep them above ground (M3)")
@@ -376,7 +378,8 @@ def main(argv: list[str] | None = None) -> int:
     mpc.add_argument("--out", type=_folder, required=True,
                      help="output folder: plan/, closed_loop/, open_loop/ (saved Results), figures, animation.html; "
                           "they are replaced together once everything is written, your own files in it are kept")
-    mpc.add_argument("--backend", choices=("closed_form", "pinocchio"), default="pinocchio")
+    mpc.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
+                     help=f"the dynamics: {', '.join(BACKENDS)} (default {DEFAULT_BACKEND})")
     mpc.add_argument("--N", type=_positive_int, default=200,
                      help="intervals of the plan (default 200: the re-plan's period is T / N)")
     mpc.add_argument("--T", type=_positive_float, default=None, help="horizon of the task, s (default 5)")

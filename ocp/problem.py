@@ -24,6 +24,7 @@ from ocp.assembly import BlockNLP, Layout, Stage
 from ocp.codegen import compile_functions
 from ocp.contacts import formulation as contact_formulation
 from ocp.formulation import Formulation, check_policy, check_task, joint_bounds, limit_bounds
+from ocp import progress as progressing
 from ocp.result import Phase, Result, versions
 from ocp.tasks import Task
 from ocp.transcriptions import scheme_key, scheme_options
@@ -54,6 +55,11 @@ WARM_START = {
 #: ``solve(coarse="auto")``: grids longer than this start from a coarse solve on a tenth of their
 #: intervals (at N = 2000 the pseudo-static phase from the linear guess diverges; N = 1000 converges).
 COARSE_ABOVE = 1000
+#: Ipopt settings of the full dynamics on a grid of more than COARSE_ABOVE intervals started from a
+#: coarse solve: that start is close to the solution, so the barrier starts small and the start is
+#: pushed little off its bounds. With Ipopt's defaults (mu_init 0.1) the closed-form backend's
+#: N = 2000 stage ran 466 iterations at lg(mu) = -1.7 without converging; with these, 212.
+FROM_COARSE = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
 DEFECT_TOL = 1e-6  # largest equality residual a valid solution may keep
 MARGIN_TOL = 1e-6  # largest violation of an inequality a valid solution may keep
 PENETRATION_TOL = 1e-3  # m: deepest a point without an active contact may go into the ground
@@ -72,6 +78,7 @@ class NLP:
     modelled: ca.Function  # the contact model's forces on every interval, for initial guesses
     build_time: float
     solvers: dict = field(default_factory=dict)
+    progress: progressing.Progress | None = None  # a long phase's progress lines
 
     def readout(self, x: np.ndarray, p: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
         """Every stage's named outputs at ``x``: {stage: {output: (count, ...) array}}."""
@@ -85,7 +92,9 @@ class NLP:
     def solver(self, options: dict, name: str) -> ca.Function:
         key = repr(sorted(options["ipopt"].items()))
         if key not in self.solvers:
-            self.solvers[key] = ca.nlpsol(name, "ipopt", self.block.problem, {**options, **self.block.options})
+            quiet = not options["ipopt"].get("print_level")  # Ipopt's own lines show the progress otherwise
+            shown = {"iteration_callback": self.progress} if self.progress is not None and quiet else {}
+            self.solvers[key] = ca.nlpsol(name, "ipopt", self.block.problem, {**options, **self.block.options, **shown})
         return self.solvers[key]
 
 
@@ -111,7 +120,9 @@ def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, par
                      weights=budgeting.weight_indices(form) if budgets else ())
     readouts = {stage.name: stage.readout() for stage in stages}
     modelled = next(stage.readout(["modelled"]) for stage in stages if "modelled" in stage.outputs)
-    return NLP(form, scheme, layout, stages, block, readouts, modelled, time.perf_counter() - t0)
+    progress = (progressing.Progress(f"progress_{len(_CACHE)}", layout.n_variables, block.ng)
+                if layout.n_variables > progressing.VARIABLES else None)
+    return NLP(form, scheme, layout, stages, block, readouts, modelled, time.perf_counter() - t0, progress=progress)
 
 
 def check_ipopt(options: dict) -> dict:
@@ -161,7 +172,7 @@ class Problem:
         dynamic phase; each solve then gives that many ``budget=[Budget(...), ...]``.
     """
 
-    def __init__(self, task: str | Task, backend: str = "closed_form", transcription="midpoint",
+    def __init__(self, task: str | Task, backend: str = robot.DEFAULT_BACKEND, transcription="midpoint",
                  contacts: str = "augmented", inactive: str = "minimal", model: robot.Model | None = None,
                  compiled: bool = True, parallel: int = 1, ipopt: dict | None = None, verbose: bool = False,
                  budgets: int = 0):
@@ -273,7 +284,9 @@ class Problem:
             Intervals of a coarse grid to solve first (PS+D or D as ``pseudo_static`` says, a
             Problem of the same kind), its solution sampled onto this grid to start the full
             dynamics here (D): on long grids the pseudo-static phase from the linear guess
-            diverges (N = 2000); the coarse phases lead the Result's phases. "auto" (default):
+            diverges (N = 2000); the coarse phases lead the Result's phases. On a grid of more than
+            :data:`COARSE_ABOVE` intervals the full dynamics start with :data:`FROM_COARSE`'s
+            small barrier. "auto" (default):
             N // 10 on a uniform grid of more than :data:`COARSE_ABOVE` intervals started from the
             linear guess (no initial_guess, task, moving ends, iterate, clock, budgets or warm_start,
             which a coarse start refuses, and no refine), else none; None: none.
@@ -367,10 +380,15 @@ class Problem:
                 print(f"== {task.name}: {name.replace('_', '-')} stage, {nlp.layout.n_variables} variables, "
                       f"{nlp.block.ng} constraints ({'cached' if cached else f'built in {nlp.build_time:.1f} s'}) ==",
                       flush=True)
+            if nlp.progress is not None:
+                nlp.progress.start(f"{task.name}: {name.replace('_', '-')} phase on {task.N} intervals", lbx, ubx,
+                                   lbg, ubg)
             t1 = time.perf_counter()
             sol = _run(solver, x0=x0, p=np.concatenate([p, extra]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **(duals or {}))
             wall_time = time.perf_counter() - t1
             stats = solver.stats()
+            if nlp.progress is not None:
+                nlp.progress.finish(stats["return_status"], int(stats["iter_count"]))
             x, previous = np.array(sol["x"]).ravel(), nlp
             if stats["return_status"] == "Invalid_Option":
                 raise ValueError(f"Ipopt rejected an option of {self.ipopt} (see its message above)")
@@ -414,7 +432,10 @@ class Problem:
             return first  # a failed coarse solve is the answer, never a start
         fine_task = self.with_values(*(values[k] for k in ("weights", "contact", "foot", "start", "goal", "T",
                                                             "q_lower", "q_upper")))
-        result = self.solve(initial_guess=resampled(first, fine_task), pseudo_static=False, task=fine_task,
+        fine = self if self.task.N <= COARSE_ABOVE else Problem(
+            self.task, model=self.model, transcription=self.scheme, contacts=self.contacts, inactive=self.inactive,
+            compiled=self.compiled, parallel=self.parallel, ipopt={**FROM_COARSE, **self.ipopt}, verbose=self.verbose)
+        result = fine.solve(initial_guess=resampled(first, fine_task), pseudo_static=False, task=fine_task,
                             fidelity=values["fidelity"], refine=values["refine"], max_intervals=values["max_intervals"])
         coarse_phases = [replace(ph, name=f"coarse_{ph.name}") for ph in first.phases]
         result.phases[:0] = coarse_phases

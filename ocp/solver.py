@@ -10,7 +10,7 @@ from ocp.tasks import Task
 
 def solve(
     task: str | Task,
-    backend: str = "closed_form",
+    backend: str = robot.DEFAULT_BACKEND,
     contacts: str = "augmented",
     inactive: str = "minimal",
     pseudo_static: bool = True,

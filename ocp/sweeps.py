@@ -40,13 +40,14 @@ from pathlib import Path
 
 import numpy as np
 
+import robot
 from ocp.storage import OutputError, dumps_json, write_atomic, write_json
 from ocp.transcriptions import TRANSCRIPTIONS
 
 CONTACT = ("F0", "kappa", "mu", "xdot_ref")  # robot.contact.ContactModel's parameters
 FOOT = ("foot.a01", "foot.a02", "foot.mu")  # robot.foot.Foot's
 WEIGHTS = ("L_u", "L_qd", "L_qdd", "L_yH")  # the humanoid's cost terms (L_u: a factor on its W_u)
-CHOICES = {"backend": ("closed_form", "pinocchio", "lagrange"),
+CHOICES = {"backend": robot.BACKENDS,
            "transcription": tuple(TRANSCRIPTIONS),
            "contacts": ("embedded", "augmented"), "inactive": ("minimal", "all", "guard"), "mode": ("PS+D", "D")}
 NUMBERS = ("T",) + CONTACT + FOOT + WEIGHTS
@@ -61,7 +62,7 @@ GRID_NAMES = {
 }
 #: Settings a run may have besides the grid's names (set by ocp.pareto and ocp.multistart).
 EXTRA = ("weights", "budgets", "guess", "perturb")
-DEFAULTS = {"backend": "pinocchio", "transcription": "midpoint", "contacts": "augmented", "inactive": "minimal",
+DEFAULTS = {"backend": robot.DEFAULT_BACKEND, "transcription": "midpoint", "contacts": "augmented", "inactive": "minimal",
             "mode": "PS+D"}
 
 
@@ -203,7 +204,6 @@ def execute(task, settings: dict, guess=None) -> tuple[dict, object]:
 
     An exception becomes a failed row naming it: one bad run never stops a sweep.
     """
-    import robot
     from ocp.budget import Budget
     from ocp.problem import Problem, structure
 

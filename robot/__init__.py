@@ -15,16 +15,19 @@ from robot.params import HumanoidParams
 from robot.urdf import EXAMPLES, HUMANOID_URDF
 
 BACKENDS = ("closed_form", "pinocchio", "lagrange")
+#: The backend every entry point uses unless told otherwise (ocp.Problem, ocp.solve, sweeps, the
+#: CLI): Pinocchio's, the fastest to evaluate and the one every benchmark measures.
+DEFAULT_BACKEND = "pinocchio"
 
 
-def humanoid(backend: str = "closed_form", params: HumanoidParams | None = None) -> Model:
+def humanoid(backend: str = DEFAULT_BACKEND, params: HumanoidParams | None = None) -> Model:
     """The thesis's humanoid as a :class:`Model` (built once per backend and parameters).
 
     Parameters
     ----------
     backend
         ``"closed_form"`` (the thesis's hand-derived formulas), ``"pinocchio"`` (Pinocchio's
-        algorithms on the URDF, evaluated on casadi.SX) or ``"lagrange"`` (energies
+        algorithms on the URDF, evaluated on casadi.SX; ``DEFAULT_BACKEND``) or ``"lagrange"`` (energies
         differentiated symbolically, as a computer-algebra derivation would).
     params
         Parameters; the thesis's (Table 3.1) by default.
@@ -61,4 +64,4 @@ def load_urdf(path, points=None, gravity=None, name=None) -> Model:
     return pinocchio_backend.load_urdf(path, points=points, gravity=gravity, name=name)
 
 
-__all__ = ["BACKENDS", "EXAMPLES", "HUMANOID_URDF", "HumanoidParams", "Model", "humanoid", "load_urdf"]
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "EXAMPLES", "HUMANOID_URDF", "HumanoidParams", "Model", "humanoid", "load_urdf"]

@@ -132,7 +132,30 @@ def test_long_grids_start_from_a_coarse_solve_by_default(models, monkeypatch):
     assert started.success, started.summary()
     assert started.options["coarse"] == 10
     assert [p.name for p in started.phases] == ["coarse_pseudo_static", "coarse_dynamic", "dynamic"]
+    # the long grid's full dynamics start with a small barrier; a short grid's with Ipopt's own
+    assert started.options["ipopt"]["mu_init"] == ocp.problem.FROM_COARSE["mu_init"] == 1e-4
     for plain in (problem.solve(fidelity=False, initial_guess=started), problem.solve(fidelity=False, coarse=None)):
         assert "coarse" not in plain.options and not any(p.name.startswith("coarse_") for p in plain.phases)
     monkeypatch.setattr(ocp.problem, "COARSE_ABOVE", 100)
     assert "coarse" not in problem.solve(fidelity=False).options
+    assert "mu_init" not in problem.solve(fidelity=False, coarse=10).options["ipopt"]
+
+
+@pytest.mark.solve
+def test_a_long_phase_shows_its_progress_on_stderr_without_verbose(models, monkeypatch, capsys):
+    """Every phase above ocp.progress.VARIABLES variables prints a line every EVERY s and one at
+    its end (both made 0 here, and a structure no other test builds: its NLP keeps the callback)."""
+    from ocp import progress
+
+    assert Problem(humanoid_task("standing_to_supine"), model=models["pinocchio"]).nlp(False).progress is None
+    monkeypatch.setattr(progress, "VARIABLES", 0)
+    monkeypatch.setattr(progress, "EVERY", 0.0)
+    task = humanoid_task("standing_to_supine").with_options(N=13)
+    result = Problem(task, model=models["pinocchio"]).solve(fidelity=False)
+    assert result.success, result.summary()
+    lines = capsys.readouterr().err.splitlines()
+    for phase in result.phases:
+        label = f"standing_to_supine: {phase.name.replace('_', '-')} phase on 13 intervals: "
+        mine = [line[len(label):] for line in lines if line.startswith(label)]
+        assert mine[-1] == f"Solve_Succeeded after {phase.iterations} iterations, 0 s"
+        assert mine[0].startswith("iteration 1, 0 s, objective ") and len(mine) >= phase.iterations + 1

@@ -1,4 +1,5 @@
-"""The README's example runs, and its graph-size table is what `getup report` computes."""
+"""The README's example runs, its graph-size table is what `getup report` computes, and the
+committed outputs it shows are what its commands write now."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import contextlib
 import io
 import re
 from pathlib import Path
+
+import pytest
 
 from robot.report import graph_sizes
 
@@ -47,3 +50,27 @@ def test_readme_posture_shifts_are_current(models):
         _, shift = postures.nearest_feasible(models["closed_form"], postures.nominal(name), postures.CONTACTS[name])
         expected = "0" if shift == 0 else f"{math.degrees(shift):+.3f}°".replace("-", "−")
         assert f"| {expected} |" in line, f"README posture row '{name}' is out of date ({expected})"
+
+
+DOCS = README.parent / "docs"
+
+
+@pytest.mark.solve
+def test_the_committed_results_are_what_the_readmes_commands_write_now(tmp_path, models):
+    """docs/ holds what the README shows, written by its main job and its `getup mpc` command:
+    solved again now, the same options (Ipopt's included), phases and cost come out, so a change
+    that alters what those commands write must regenerate them."""
+    from ocp.cli import main
+    from ocp.humanoid import humanoid_task
+    from ocp.problem import Problem
+    from ocp.result import Result
+
+    assert main(["solve", "supine_to_standing", "--out", str(tmp_path / "o"), "--no-figures", "--quiet"]) == 0
+    mpc_plan = Problem(humanoid_task("supine_to_standing").with_options(N=200), model=models["pinocchio"]).solve(
+        fidelity=False)
+    for committed, now in ((Result.load(DOCS / "supine_to_standing"), Result.load(tmp_path / "o")),
+                           (Result.load(DOCS / "supine_to_standing_mpc" / "plan"), mpc_plan)):
+        assert (committed.backend, committed.options) == (now.backend, now.options)
+        assert [(p.name, p.status, p.iterations) for p in committed.phases] == \
+            [(p.name, p.status, p.iterations) for p in now.phases]
+        assert sum(committed.costs.values()) == pytest.approx(sum(now.costs.values()), rel=1e-6)

@@ -55,11 +55,13 @@ WARM_START = {
 #: ``solve(coarse="auto")``: grids longer than this start from a coarse solve on a tenth of their
 #: intervals (at N = 2000 the pseudo-static phase from the linear guess diverges; N = 1000 converges).
 COARSE_ABOVE = 1000
-#: Ipopt settings of the full dynamics on a grid of more than COARSE_ABOVE intervals started from a
-#: coarse solve: that start is close to the solution, so the barrier starts small and the start is
-#: pushed little off its bounds. With Ipopt's defaults (mu_init 0.1) the closed-form backend's
-#: N = 2000 stage ran 466 iterations at lg(mu) = -1.7 without converging; with these, 212.
-FROM_COARSE = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
+#: What the full dynamics on a grid of more than COARSE_ABOVE intervals take from the coarse solve:
+#: its motion and torques, not its contact forces, which come from the contact law along that
+#: motion instead. The coarse grid's forces, interpolated, disagree with the law at the fine
+#: grid's states (it is exponential in the height): at N = 2000 the closed-form backend then ran
+#: 466 iterations at lg(mu) = -1.7 without converging; from the law's forces it converged in 278
+#: iterations, Pinocchio's in 170 (254 before), both to the same optimum.
+FROM_COARSE = ("q", "v", "u")
 DEFECT_TOL = 1e-6  # largest equality residual a valid solution may keep
 MARGIN_TOL = 1e-6  # largest violation of an inequality a valid solution may keep
 PENETRATION_TOL = 1e-3  # m: deepest a point without an active contact may go into the ground
@@ -285,8 +287,8 @@ class Problem:
             Problem of the same kind), its solution sampled onto this grid to start the full
             dynamics here (D): on long grids the pseudo-static phase from the linear guess
             diverges (N = 2000); the coarse phases lead the Result's phases. On a grid of more than
-            :data:`COARSE_ABOVE` intervals the full dynamics start with :data:`FROM_COARSE`'s
-            small barrier. "auto" (default):
+            :data:`COARSE_ABOVE` intervals the full dynamics start from the blocks of
+            :data:`FROM_COARSE` only. "auto" (default):
             N // 10 on a uniform grid of more than :data:`COARSE_ABOVE` intervals started from the
             linear guess (no initial_guess, task, moving ends, iterate, clock, budgets or warm_start,
             which a coarse start refuses, and no refine), else none; None: none.
@@ -432,14 +434,14 @@ class Problem:
             return first  # a failed coarse solve is the answer, never a start
         fine_task = self.with_values(*(values[k] for k in ("weights", "contact", "foot", "start", "goal", "T",
                                                             "q_lower", "q_upper")))
-        fine = self if self.task.N <= COARSE_ABOVE else Problem(
-            self.task, model=self.model, transcription=self.scheme, contacts=self.contacts, inactive=self.inactive,
-            compiled=self.compiled, parallel=self.parallel, ipopt={**FROM_COARSE, **self.ipopt}, verbose=self.verbose)
-        result = fine.solve(initial_guess=resampled(first, fine_task), pseudo_static=False, task=fine_task,
+        guess = resampled(first, fine_task).blocks()
+        taken = [name for name in guess if self.task.N <= COARSE_ABOVE or name in FROM_COARSE]
+        result = self.solve(initial_guess={name: guess[name] for name in taken}, pseudo_static=False, task=fine_task,
                             fidelity=values["fidelity"], refine=values["refine"], max_intervals=values["max_intervals"])
         coarse_phases = [replace(ph, name=f"coarse_{ph.name}") for ph in first.phases]
         result.phases[:0] = coarse_phases
         result.options["coarse"] = int(coarse)
+        result.options["from_coarse"] = taken  # the blocks the full dynamics started from
         return result
 
     def _guess(self, nlp: NLP, task: Task, p: np.ndarray, known: dict | None) -> np.ndarray:

@@ -163,7 +163,12 @@ def _build(xml, points, gravity, name, source, urdf_path, params=None, limits=Tr
 
     with tempfile.TemporaryDirectory(prefix="getup-pinocchio-") as tmp:
         _native().generate(xml, list(points), plane_g.tolist(), tmp)
-        loaded = {f.stem: ca.Function.load(str(f)) for f in Path(tmp).glob("*.casadi")}
+        try:
+            loaded = {f.stem: ca.Function.load(str(f)) for f in Path(tmp).glob("*.casadi")}
+        except RuntimeError as err:  # casadi's save does not check its writes: a cut file fails here
+            raise RuntimeError(f"the Pinocchio backend could not read back the casadi Functions it wrote into "
+                               f"{tmp} (is the disk of the temporary folder full, or a file-size limit set?): "
+                               f"{err}") from None
 
     rows = [0, 1]
     q, v, a = (ca.SX.sym(s, model.nq) for s in "qva")

@@ -90,6 +90,19 @@ def small_disk(tmp_path):
 
 
 @pytest.fixture
+def overrides_modes(tmp_path_factory) -> None:
+    """Skips unless this process writes into a read-only folder (root, with CAP_DAC_OVERRIDE)."""
+    probe = tmp_path_factory.mktemp("probe") / "read-only"
+    probe.mkdir(0o555)
+    try:
+        (probe / "x").touch()
+    except PermissionError:
+        pytest.skip("only a process with CAP_DAC_OVERRIDE (root) writes into a read-only folder")
+    finally:
+        probe.chmod(0o755)
+
+
+@pytest.fixture
 def unprivileged() -> list[str]:
     """A command prefix that runs a child without the power to write what its mode forbids: as
     root, setpriv drops CAP_DAC_OVERRIDE (and CAP_DAC_READ_SEARCH); as anyone else, nothing."""

@@ -141,12 +141,17 @@ def test_out_that_is_read_only_is_refused_before_solving_naming_it_as_given(olde
     assert sorted(os.listdir(older.parent)) == ["good"]  # no lock file, no staging folder
 
 
-@pytest.mark.solve
-def test_a_full_disk_is_refused_before_any_work_and_leaves_nothing(saved, small_disk):
-    out = small_disk.path / "out"
+def _copy_of(saved: Path, out: Path) -> Path:
+    """An older Result, with a file of the user's beside it, at ``out``."""
     out.mkdir()
     for name in ("result.json", "result.npz", "notes.txt"):
         shutil.copy2(saved / name, out)
+    return out
+
+
+@pytest.mark.solve
+def test_a_full_disk_is_refused_before_any_work_and_leaves_nothing(saved, small_disk):
+    out = _copy_of(saved, small_disk.path / "out")
     small_disk.fill()
     before = snapshot(out)
     refused_before_solving(run("solve", "standing_to_supine", "--verbose", "--out", str(out)),
@@ -160,10 +165,7 @@ def test_a_full_disk_is_refused_before_any_work_and_leaves_nothing(saved, small_
 
 @pytest.mark.solve
 def test_a_disk_that_fills_while_writing_exits_3_naming_out(saved, small_disk):
-    out = small_disk.path / "out"
-    out.mkdir()
-    for name in ("result.json", "result.npz", "notes.txt"):
-        shutil.copy2(saved / name, out)
+    out = _copy_of(saved, small_disk.path / "out")
     before = snapshot(out)
     small_disk.fill(pages_left=1)  # the lock file's pid fits, a figure does not
     plotted = run("plot", str(out))
@@ -189,13 +191,7 @@ def test_a_folder_another_process_is_writing_is_refused_before_solving(older):
 # -- writing -------------------------------------------------------------------------------------
 
 @pytest.mark.solve
-def test_a_read_only_out_that_can_be_written_keeps_its_mode(good):
-    probe = good.parent / "probe"
-    probe.mkdir(0o555)
-    try:
-        (probe / "x").touch()
-    except PermissionError:
-        pytest.skip("only a process with CAP_DAC_OVERRIDE (root) writes into a read-only folder")
+def test_a_read_only_out_that_can_be_written_keeps_its_mode(good, overrides_modes):
     good.chmod(0o555)
     try:
         out = run("plot", str(good))
@@ -227,8 +223,10 @@ def test_a_figure_that_cannot_be_written_exits_3_and_keeps_the_old_folder(good):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    # --no-compile: generating C writes files, which the limit would stop before the solve.
-    out = run("solve", *QUICK, "--quiet", "--no-compile", "--out", str(good), preexec_fn=limited,
+    # --no-compile: generating C writes files, which the limit would stop before the solve; so would
+    # the Pinocchio backend's Functions (test_urdf.py has that case), hence the closed forms.
+    out = run("solve", *QUICK, "--quiet", "--no-compile", "--backend", "closed_form", "--out", str(good),
+              preexec_fn=limited,
               env=dict(os.environ, PYTHONDONTWRITEBYTECODE="1"))
     assert out.returncode == 3, out.stderr
     assert out.stderr.splitlines()[-1] == f"getup solve: could not write output: {good}/filmstrip.png: file-size limit"

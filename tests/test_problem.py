@@ -132,13 +132,13 @@ def test_long_grids_start_from_a_coarse_solve_by_default(models, monkeypatch):
     assert started.success, started.summary()
     assert started.options["coarse"] == 10
     assert [p.name for p in started.phases] == ["coarse_pseudo_static", "coarse_dynamic", "dynamic"]
-    # the long grid's full dynamics start with a small barrier; a short grid's with Ipopt's own
-    assert started.options["ipopt"]["mu_init"] == ocp.problem.FROM_COARSE["mu_init"] == 1e-4
+    # the long grid's full dynamics start from the coarse motion, with the contact law's forces
+    assert started.options["from_coarse"] == ["q", "v", "u"]
     for plain in (problem.solve(fidelity=False, initial_guess=started), problem.solve(fidelity=False, coarse=None)):
         assert "coarse" not in plain.options and not any(p.name.startswith("coarse_") for p in plain.phases)
     monkeypatch.setattr(ocp.problem, "COARSE_ABOVE", 100)
     assert "coarse" not in problem.solve(fidelity=False).options
-    assert "mu_init" not in problem.solve(fidelity=False, coarse=10).options["ipopt"]
+    assert problem.solve(fidelity=False, coarse=10).options["from_coarse"] == ["q", "v", "u", "forces"]
 
 
 @pytest.mark.solve

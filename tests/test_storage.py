@@ -245,13 +245,7 @@ def test_a_read_only_target_is_refused_on_enter_naming_it_as_given(tmp_path, unp
     assert os.listdir(tmp_path) == ["out"] and snapshot(target) == {"result.npz": b"old"}
 
 
-def test_a_read_only_target_that_can_be_written_keeps_its_mode(old):
-    probe = old.parent / "probe"
-    probe.mkdir(0o555)
-    try:
-        (probe / "x").touch()
-    except PermissionError:
-        pytest.skip("only a process with CAP_DAC_OVERRIDE (root) writes into a read-only folder")
+def test_a_read_only_target_that_can_be_written_keeps_its_mode(old, overrides_modes):
     old.chmod(0o555)
     with staged(old) as stage:
         assert stage.stat().st_mode & 0o200  # the stage is writable while it is written ...

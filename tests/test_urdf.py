@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import re
+import resource
+import signal
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -375,3 +380,17 @@ def test_massless_links_fixed_to_moving_ones_load(tmp_path):
 def test_a_point_mass_off_the_axis_loads(tmp_path):
     model = robot.load_urdf(write_chain(tmp_path, l2=inertial(com="0.5 0 0", ixx="0", iyy="0", izz="0")), gravity=G_XY)
     assert np.all(np.linalg.eigvalsh(np.array(model.mass_matrix([0.1, 0.7]))) > 0)
+
+
+def test_a_temporary_folder_that_cannot_be_written_is_named():
+    """The native part hands its Functions over as files in a temporary folder, and casadi's save
+    does not check its writes: under a file-size limit the error says where and why."""
+    def limited():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+
+    out = subprocess.run([sys.executable, "-c", "import robot; robot.humanoid('pinocchio')"], capture_output=True,
+                         text=True, preexec_fn=limited, env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+    assert out.returncode != 0
+    assert "the Pinocchio backend could not read back the casadi Functions it wrote into" in out.stderr
+    assert "file-size limit" in out.stderr

@@ -98,7 +98,8 @@ def main() -> int:
         "## Closed loop: re-plan times",
         "",
         f"`python benchmarks/mpc.py --N {args.N} --horizons {args.horizons} --modes {args.modes} --hessians "
-        f"{args.hessians} --cost-qpsols {args.cost_qpsols} --dampings {args.dampings} --push {args.push}` on "
+        f"{args.hessians} --cost-qpsols {args.cost_qpsols} --dampings {args.dampings} --hpipm-modes {args.hpipm_modes} "
+        f"--push {args.push}` on "
         f"{date.today()}; "
         f"{machine()}; load average {load:.1f} when it started (the machine is shared: times are wall times).",
         f"supine → standing planned at N = {args.N} (a re-plan every {1000 * plan.t[-1] / args.N:.0f} ms), pushed "
@@ -106,7 +107,8 @@ def main() -> int:
         f"shifted previous solution (primal and dual). rti: every period one SQP step from it, one QP (its first "
         f"period's Ipopt solve is not counted): on the cost's Hessian damped on the states and torques (the "
         f"default damping is {mpc.DAMPING:g}), or on the exact Lagrangian Hessian; \"QP\" is the QP solver's share (with HPIPM, the stage-wise "
-        f"reduction included).",
+        f"reduction included); HPIPM in its `robust` mode (the default) or `speed_abs`. A failed QP is replaced by "
+        f"the RTI's fallbacks ({', '.join(mpc.FALLBACKS)}), counted in the table.",
         "",
         "| mode | horizon | p50 (ms) | p95 (ms) | max (ms) | QP p50 (ms) | iterations p50 / max | re-plans | "
         "failed QPs replaced by | end of the run |",

@@ -20,11 +20,11 @@ import numpy as np
 
 import robot
 from ocp import budget as budgeting
+from ocp import progress as progressing
 from ocp.assembly import BlockNLP, Layout, Stage
 from ocp.codegen import compile_functions
 from ocp.contacts import formulation as contact_formulation
 from ocp.formulation import Formulation, check_policy, check_task, joint_bounds, limit_bounds
-from ocp import progress as progressing
 from ocp.result import Phase, Result, versions
 from ocp.tasks import Task
 from ocp.transcriptions import scheme_key, scheme_options
@@ -58,10 +58,13 @@ COARSE_ABOVE = 1000
 #: What the full dynamics on a grid of more than COARSE_ABOVE intervals take from the coarse solve:
 #: its motion and torques, not its contact forces, which come from the contact law along that
 #: motion instead. The coarse grid's forces, interpolated, disagree with the law at the fine
-#: grid's states (it is exponential in the height): at N = 2000 the closed-form backend then ran
-#: 466 iterations at lg(mu) = -1.7 without converging; from the law's forces it converged in 278
-#: iterations, Pinocchio's in 170 (254 before), both to the same optimum.
+#: grid's states (it is exponential in the height): at N = 2000 the closed-form backend then did not
+#: converge in 500 iterations; from the law's forces it converged in 278, Pinocchio's in 170 (254
+#: from the interpolated ones), both to the same optimum (benchmarks/long_grid.py).
 FROM_COARSE = ("q", "v", "u")
+#: Backends refused on grids of more than COARSE_ABOVE intervals, and why (benchmarks/long_grid.py).
+LONG_GRID_REFUSED = {"lagrange": "at N = 2000 its full dynamics ran 500 iterations from the coarse start without "
+                                 "converging (equations violated by 12), where the other two backends converge"}
 DEFECT_TOL = 1e-6  # largest equality residual a valid solution may keep
 MARGIN_TOL = 1e-6  # largest violation of an inequality a valid solution may keep
 PENETRATION_TOL = 1e-3  # m: deepest a point without an active contact may go into the ground
@@ -185,6 +188,10 @@ class Problem:
         if not isinstance(task, Task):
             raise ValueError(f"task must be a task name or an ocp.Task, got {type(task).__name__}")
         self.model = model or robot.humanoid(backend)
+        if self.model.backend in LONG_GRID_REFUSED and task.N > COARSE_ABOVE:
+            raise ValueError(f"the {self.model.backend} backend takes at most {COARSE_ABOVE} intervals, not {task.N}: "
+                             f"{LONG_GRID_REFUSED[self.model.backend]}; use backend='pinocchio' (the default) or "
+                             "'closed_form'")
         self.task = task
         self.scheme = make_transcription(transcription)
         if hasattr(self.scheme, "for_task"):  # options the scheme settles from the task (sub-steps)

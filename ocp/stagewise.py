@@ -31,8 +31,8 @@ import casadi as ca
 #: 1e4 (rad, rad/s, N m: never reached by a step) lets its modes converge. "robust": "speed_abs"
 #: (stopping on its barrier parameter alone) stopped at its minimum step on the stiff contact
 #: law's badly scaled QPs, or not, by the rounding of the BLAS kernels the CPU gets (the tests'
-#: closed loop failed with OPENBLAS_CORETYPE=Haswell, Zen or Nehalem, passed with Prescott);
-#: "robust" took the same steps under all five.
+#: closed loop failed with OPENBLAS_CORETYPE=Haswell, Zen or Nehalem, hit its iteration limit with
+#: Sandybridge, passed with Prescott); "robust" took the same steps under all five.
 SOLVER_OPTIONS = {"mode": "robust", "iter_max": 100}
 INFINITY = 1e4
 

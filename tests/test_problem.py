@@ -159,3 +159,15 @@ def test_a_long_phase_shows_its_progress_on_stderr_without_verbose(models, monke
         mine = [line[len(label):] for line in lines if line.startswith(label)]
         assert mine[-1] == f"Solve_Succeeded after {phase.iterations} iterations, 0 s"
         assert mine[0].startswith("iteration 1, 0 s, objective ") and len(mine) >= phase.iterations + 1
+
+
+def test_the_lagrange_backend_is_refused_on_long_grids(tmp_path):
+    """Measured not to converge at N = 2000 (README, "N = 2000"): refused when built, by name."""
+    from ocp.cli import BAD_INPUT, main
+
+    with pytest.raises(ValueError, match="the lagrange backend takes at most 1000 intervals, not 2000: at N = 2000"):
+        Problem(humanoid_task("supine_to_standing").with_options(N=2000), backend="lagrange")
+    out = tmp_path / "out"
+    assert main(["solve", "supine_to_standing", "--N", "2000", "--backend", "lagrange", "--out", str(out)]) == BAD_INPUT
+    assert not out.exists()
+    assert Problem(humanoid_task("supine_to_standing").with_options(N=1000), backend="lagrange").task.N == 1000

@@ -105,7 +105,7 @@ def _solve(args: argparse.Namespace) -> int:
             warm_start=args.warm_start, compiled=not args.no_compile, transcription=scheme,
             refine=args.refine, max_intervals=args.max_intervals, fidelity=args.fidelity, coarse=args.coarse,
         )
-        with _named_as(stage, out):
+        with _writing(stage):
             result.save(stage)  # a failed solve is written too: its figures and page say FAILED
             if args.figures:
                 from viz import write_outputs
@@ -134,7 +134,7 @@ def _plot(args: argparse.Namespace) -> int:
         elif any((out / name).exists() for name in RESULT_FILES):
             raise ValueError(f"{out} holds another saved Result, which these figures would not match; "
                              "plot into another folder or into the Result's own")
-        with _named_as(stage, out):
+        with _writing(stage):
             paths = write_outputs(result, stage)
     for path in paths:
         print(f"wrote {out / path.name}")
@@ -142,13 +142,13 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 @contextlib.contextmanager
-def _named_as(stage: Path, out: Path):
-    """Write errors in the staging folder as OutputErrors that name the files as the user does."""
+def _writing(stage: Path):
+    """Any OSError while writing into the staging folder is an OutputError (exit 3); staged()
+    then names the files under --out as the user gave it."""
     try:
         yield
     except OSError as err:
-        err = OutputError.from_oserror(err.filename or stage, err)
-        raise OutputError(err.errno, str(err).replace(str(stage), str(out))) from None
+        raise OutputError.from_oserror(err.filename or stage, err) from None
 
 
 def _output_of(args: argparse.Namespace) -> Path | None:
@@ -258,14 +258,14 @@ def _mpc(args: argparse.Namespace) -> int:
         plan = Problem(task, model=model).solve(fidelity=False)
         print(plan.summary(), flush=True)
         if not plan.success:
-            with _named_as(stage, out):
+            with _writing(stage):
                 plan.save(stage / "plan")
             print(f"getup mpc: the plan of {args.task} did not converge: {plan.failure}", file=sys.stderr)
             return DID_NOT_CONVERGE
         runs = mpc.closed_loop(plan, model, push=push, horizon=args.horizon, settle=args.settle, mode=args.mode,
                                qpsol=args.qpsol, hessian=args.hessian, damping=damping,
                                log=lambda line: print(line, flush=True))
-        with _named_as(stage, out):
+        with _writing(stage):
             plan.save(stage / "plan")
             for name, result in runs.items():
                 result.save(stage / name)  # a failed run is written too, marked FAILED

@@ -348,6 +348,7 @@ class _CostCurvature:
         self.mask = np.zeros(n)  # 1 where the damping acts
         self.mask[damped] = 1.0
         self.damping = damping
+        self.damped = ca.diag(ca.DM(self.diagonal()))  # every H starts from it (a fallback's damping aside)
         self.stages, total = [], ca.Sparsity.diag(n)
         for stage in nlp.stages:
             if not ca.depends_on(stage.c, stage.z):
@@ -394,7 +395,7 @@ class _CostCurvature:
 
     def __call__(self, x, p, damping: float | None = None) -> ca.DM:
         p = np.asarray(p, dtype=float)[:self.n_own]
-        H = ca.diag(ca.DM(self.diagonal(damping)))
+        H = self.damped if damping is None else ca.diag(ca.DM(self.diagonal(damping)))
         for entry in self.stages:
             H = H + self._projected(entry, x, p)[1]
         return ca.DM(self.sparsity, H) if H.sparsity() != self.sparsity else H

@@ -1,15 +1,17 @@
 """A parametric problem: built once, solved many times with new numbers.
 
-``Problem(task, ...)`` fixes the structure (the model, the task's terms and contacts, N, the
-transcription, the contact formulation, the policy for non-active points); ``solve(...)``
-takes new weights, contact and foot parameters, horizon and end postures as the NLP's named
-parameters and bounds, and rebuilds nothing. The built NLPs and their Ipopt solvers are cached
-in the process by structure, so a second Problem of the same structure is free too.
+``Problem(task, model, ...)`` fixes the structure (the model, the task's terms and contacts, N,
+the transcription, the contact formulation, the policy for non-active points);
+``solve(values, boundary, guess)`` takes new weights, contact and term parameters, horizon,
+end postures and joint bounds (:mod:`ocp.inputs`) as the NLP's named parameters and bounds, and
+rebuilds nothing. The built NLPs and their Ipopt solvers are cached in the process by structure
+(the most recent :data:`CACHE_SIZE`), so a second Problem of the same structure is free too.
 """
 
 from __future__ import annotations
 
 import inspect
+import itertools
 import signal
 import threading
 import time
@@ -17,6 +19,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import casadi as ca
 import numpy as np
+from cachetools import LRUCache
 
 import robot
 from ocp import budget as budgeting
@@ -25,11 +28,11 @@ from ocp.assembly import BlockNLP, Layout, Stage
 from ocp.codegen import compile_functions
 from ocp.contacts import formulation as contact_formulation
 from ocp.formulation import Formulation, check_policy, check_task, joint_bounds, limit_bounds
+from ocp.inputs import Boundary, Guess, Values
 from ocp.result import Phase, Result, versions
 from ocp.tasks import Task
 from ocp.transcriptions import scheme_key, scheme_options
 from ocp.transcriptions import transcription as make_transcription
-from robot.contact import ContactModel
 
 #: Ipopt settings used unless overridden: exact Hessian, MUMPS (the casadi wheel has no HSL).
 IPOPT_DEFAULTS = {
@@ -52,17 +55,10 @@ WARM_START = {
     "warm_start_mult_bound_push": 1e-6,
 }
 
-#: ``solve(coarse="auto")``: grids longer than this start from a coarse solve on a tenth of their
-#: intervals (at N = 2000 the pseudo-static phase from the linear guess diverges; N = 1000 converges).
-COARSE_ABOVE = 1000
-#: What the full dynamics on a grid of more than COARSE_ABOVE intervals take from the coarse solve:
-#: its motion and torques, not its contact forces, which come from the contact law along that
-#: motion instead. The coarse grid's forces, interpolated, disagree with the law at the fine
-#: grid's states (it is exponential in the height): at N = 2000 the closed-form backend then did not
-#: converge in 500 iterations; from the law's forces it converged in 278, Pinocchio's in 170 (254
-#: from the interpolated ones), both to the same optimum (benchmarks/long_grid.py).
-FROM_COARSE = ("q", "v", "u")
-#: Backends refused on grids of more than COARSE_ABOVE intervals, and why (benchmarks/long_grid.py).
+#: Grids of more than this many intervals are long: a backend of LONG_GRID_REFUSED is refused on
+#: them, and ``ocp.solve`` starts them from a coarse grid (:mod:`ocp.strategies.coarse`).
+LONG_GRID = 1000
+#: Backends refused on long grids, and why (benchmarks/long_grid.py).
 LONG_GRID_REFUSED = {"lagrange": "at N = 2000 its full dynamics ran 500 iterations from the coarse start without "
                                  "converging (equations violated by 12), where the other two backends converge"}
 DEFECT_TOL = 1e-6  # largest equality residual a valid solution may keep
@@ -74,6 +70,7 @@ PENETRATION_TOL = 1e-3  # m: deepest a point without an active contact may go in
 class NLP:
     """One built NLP: its formulation, layout, pieces, assembled derivatives and solvers."""
 
+    model: robot.Model  # kept alive with the NLP: the cache is keyed by its id
     form: Formulation
     scheme: object
     layout: Layout
@@ -103,8 +100,9 @@ class NLP:
         return self.solvers[key]
 
 
-_CACHE: dict[tuple, NLP] = {}
-_MODELS: dict[int, robot.Model] = {}  # keeps the models of cached NLPs alive, so ids stay unique
+CACHE_SIZE = 64  # built NLPs kept in the process (each holds its model, Functions and solvers)
+_CACHE: LRUCache = LRUCache(maxsize=CACHE_SIZE)
+_PROGRESS_NAMES = itertools.count()  # casadi Callbacks need distinct names
 
 
 def structure(task: Task) -> tuple:
@@ -125,9 +123,10 @@ def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, par
                      weights=budgeting.weight_indices(form) if budgets else ())
     readouts = {stage.name: stage.readout() for stage in stages}
     modelled = next(stage.readout(["modelled"]) for stage in stages if "modelled" in stage.outputs)
-    progress = (progressing.Progress(f"progress_{len(_CACHE)}", layout.n_variables, block.ng)
+    progress = (progressing.Progress(f"progress_{next(_PROGRESS_NAMES)}", layout.n_variables, block.ng)
                 if layout.n_variables > progressing.VARIABLES else None)
-    return NLP(form, scheme, layout, stages, block, readouts, modelled, time.perf_counter() - t0, progress=progress)
+    return NLP(model, form, scheme, layout, stages, block, readouts, modelled, time.perf_counter() - t0,
+               progress=progress)
 
 
 def check_ipopt(options: dict) -> dict:
@@ -142,15 +141,14 @@ def check_ipopt(options: dict) -> dict:
 
 
 class Problem:
-    """A task's NLP, built once per structure and solved with new parameter values.
+    """A task's NLP on a model, built once per structure and solved with new values.
 
     Parameters
     ----------
     task
-        A benchmark name or a :class:`~ocp.tasks.Task`: its structure (terms, contacts, N) and
-        default values.
-    backend
-        Dynamics backend of the humanoid, ignored when ``model`` is given.
+        A :class:`~ocp.tasks.Task`: its structure (terms, contacts, N) and default values.
+    model
+        The :class:`robot.Model` it moves (``robot.humanoid(backend)``, ``robot.load_urdf(...)``).
     transcription
         The scheme (``ocp.transcriptions``): a name (``"midpoint"``, ``"hermite_simpson"``,
         ``"multibody"``, ``"multiple_shooting"``) or a scheme built with options, e.g.
@@ -161,8 +159,6 @@ class Problem:
     inactive
         Non-active points: ``"minimal"`` ignores them (M1), ``"all"`` gives every point a contact
         force (M2), ``"guard"`` keeps them above the ground (M3), Section 5.3.
-    model
-        A :class:`robot.Model` to use instead of the humanoid.
     compiled
         Generate C for the per-piece derivatives and compile it once (cached on disk);
         otherwise evaluate them in casadi's virtual machine.
@@ -174,25 +170,23 @@ class Problem:
         Print Ipopt's iteration log.
     budgets
         Rows bounding totals of cost terms over the horizon (:mod:`ocp.budget`), built into the
-        dynamic phase; each solve then gives that many ``budget=[Budget(...), ...]``.
+        dynamic phase; each solve then gives that many ``Values(budget=[Budget(...), ...])``.
     """
 
-    def __init__(self, task: str | Task, backend: str = robot.DEFAULT_BACKEND, transcription="midpoint",
-                 contacts: str = "augmented", inactive: str = "minimal", model: robot.Model | None = None,
-                 compiled: bool = True, parallel: int = 1, ipopt: dict | None = None, verbose: bool = False,
-                 budgets: int = 0):
-        if isinstance(task, str):
-            from ocp.humanoid import humanoid_task
-
-            task = humanoid_task(task)
+    def __init__(self, task: Task, model: robot.Model, transcription="midpoint", contacts: str = "augmented",
+                 inactive: str = "minimal", compiled: bool = True, parallel: int = 1, ipopt: dict | None = None,
+                 verbose: bool = False, budgets: int = 0):
         if not isinstance(task, Task):
-            raise ValueError(f"task must be a task name or an ocp.Task, got {type(task).__name__}")
-        self.model = model or robot.humanoid(backend)
-        if self.model.backend in LONG_GRID_REFUSED and task.N > COARSE_ABOVE:
-            raise ValueError(f"the {self.model.backend} backend takes at most {COARSE_ABOVE} intervals, not {task.N}: "
-                             f"{LONG_GRID_REFUSED[self.model.backend]}; use backend='pinocchio' (the default) or "
+            raise ValueError(f"task must be an ocp.Task, got {type(task).__name__} (a built-in task's name: "
+                             "ocp.humanoid_task(name), a task file: ocp.task_file.load(path))")
+        if not isinstance(model, robot.Model):
+            raise ValueError(f"model must be a robot.Model (robot.humanoid(), robot.load_urdf(...)), "
+                             f"got {type(model).__name__}")
+        if model.backend in LONG_GRID_REFUSED and task.N > LONG_GRID:
+            raise ValueError(f"the {model.backend} backend takes at most {LONG_GRID} intervals, not {task.N}: "
+                             f"{LONG_GRID_REFUSED[model.backend]}; use backend='pinocchio' (the default) or "
                              "'closed_form'")
-        self.task = task
+        self.model, self.task = model, task
         self.scheme = make_transcription(transcription)
         if hasattr(self.scheme, "for_task"):  # options the scheme settles from the task (sub-steps)
             self.scheme = self.scheme.for_task(task)
@@ -203,6 +197,13 @@ class Problem:
         self.ipopt = check_ipopt(ipopt or {})
         self.budgets = budgeting.check_count(budgets)
         self.verbose = verbose
+
+    def for_task(self, task: Task) -> "Problem":
+        """A Problem of the same kind (model, scheme, formulation, settings) on another task, e.g.
+        another grid (the coarse start, mesh refinement)."""
+        return Problem(task, self.model, transcription=self.scheme, contacts=self.contacts, inactive=self.inactive,
+                       compiled=self.compiled, parallel=self.parallel, ipopt=self.ipopt, verbose=self.verbose,
+                       budgets=self.budgets)
 
     def layout(self) -> Layout:
         """The NLP's variable blocks, without building it."""
@@ -217,136 +218,111 @@ class Problem:
         return self.scheme
 
     def _key(self, pseudo_static: bool) -> tuple:
+        # id(model) stays unique while its NLP is cached: the NLP holds the model
         return (id(self.model), structure(self.task), scheme_key(self.scheme_of(pseudo_static)), self.contacts,
                 self.inactive, pseudo_static, self.compiled, self.parallel, 0 if pseudo_static else self.budgets)
+
+    def is_built(self, pseudo_static: bool) -> bool:
+        """Whether the phase's NLP is in the process-wide cache (its next solve builds nothing)."""
+        return self._key(pseudo_static) in _CACHE
 
     def nlp(self, pseudo_static: bool) -> NLP:
         """The built NLP of one phase, from the process-wide cache when its structure was built."""
         key = self._key(pseudo_static)
         if key not in _CACHE:
-            _MODELS[id(self.model)] = self.model
             _CACHE[key] = _build(self.model, self.task, self.scheme_of(pseudo_static), self.contacts, self.inactive,
                                  pseudo_static, self.compiled, self.parallel, log=print if self.verbose else None,
                                  budgets=0 if pseudo_static else self.budgets)
         return _CACHE[key]
 
-    def with_values(self, weights=None, contact: ContactModel | None = None, foot=None, start=None, goal=None,
-                    T: float | None = None, q_lower=None, q_upper=None) -> Task:
-        """The task with new parameter values; its structure stays the one built."""
+    def task_with(self, values: Values | None = None, boundary: Boundary | None = None) -> Task:
+        """The task with the new values and boundary; its structure must stay the one built."""
+        values, boundary = _checked(values, Values), _checked(boundary, Boundary)
         task = self.task
-        if weights is not None:
-            task = task.with_weights(weights)
-        if foot is not None:  # every term that has feet takes the new ones
-            task = replace(task, constraints=tuple(
-                replace(t, foot=foot) if "foot" in {f.name for f in fields(t)} else t for t in task.constraints))
-        changes = {k: v for k, v in (("contact", contact), ("start", start), ("goal", goal), ("T", T),
-                                     ("q_lower", q_lower), ("q_upper", q_upper)) if v is not None}
-        return replace(task, **changes) if changes else task
+        if values.weights is not None:
+            task = task.with_weights(values.weights)
+        for name, changes in (values.terms or {}).items():
+            term = task.term(name)  # names an unknown term
+            unknown = sorted(set(changes) - {f.name for f in fields(term)} | ({"name"} & set(changes)))
+            if unknown:
+                raise ValueError(f"Values.terms: term {name!r} ({type(term).__name__}) has no parameter {unknown}")
+            new = replace(term, **changes)
+            kind = "costs" if term in task.costs else "constraints"
+            task = replace(task, **{kind: tuple(new if t is term else t for t in getattr(task, kind))})
+        changes = {k: v for k, v in (("contact", values.contact), ("T", values.T), ("start", boundary.start),
+                                     ("goal", boundary.goal), ("q_lower", boundary.q_lower),
+                                     ("q_upper", boundary.q_upper)) if v is not None}
+        task = replace(task, **changes) if changes else task
+        if structure(task) != structure(self.task):
+            raise ValueError(f"the new values change the structure of task {task.name!r} (a term's shape or a "
+                             "structural field): build a new Problem for it")
+        return task
 
-    def solve(self, weights=None, contact: ContactModel | None = None, foot=None, start=None, goal=None,
-              T: float | None = None, q_lower=None, q_upper=None, initial_guess: Result | None = None,
-              warm_start: bool = False, pseudo_static: bool = True, task: Task | None = None,
-              fidelity: bool = True, refine: float | None = None, max_intervals: int = 1000,
-              budget=None, start_velocity=None, goal_velocity=None, goal_node: int | None = None,
-              iterate: dict | None = None, clock=None, coarse: int | str | None = "auto") -> Result:
-        """Solve with new values (each None keeps the task's) and return a :class:`Result`.
+    def numbers(self, values: Values | None = None, boundary: Boundary | None = None,
+                pseudo_static: bool = False) -> dict[str, np.ndarray]:
+        """What a solve hands the phase's NLP, without solving: its parameters ``p`` (budgets'
+        entries last) and bounds ``lbx``, ``ubx``, ``lbg``, ``ubg`` (the real-time iteration's
+        QP is built from them)."""
+        values, boundary = _checked(values, Values), _checked(boundary, Boundary)
+        task = self.task_with(values, boundary)
+        return self._numbers(self.nlp(pseudo_static), task, values, boundary)
+
+    def _numbers(self, nlp: NLP, task: Task, values: Values, boundary: Boundary) -> dict[str, np.ndarray]:
+        scheme = nlp.scheme
+        own = scheme.parameter_values(task)
+        if values.clock is not None:
+            if "clock" not in own:
+                raise ValueError(f"Values.clock needs a scheme built with clock=True, not {scheme.name} without it")
+            own["clock"] = values.clock
+        p = nlp.form.spec.pack(nlp.form.parameter_values(task, own))
+        extra, lbg, ubg = budgeting.values(nlp.block, task, values.budget if nlp.block.budgets else None)
+        lower, upper = joint_bounds(self.model, task)
+        lbx, ubx = scheme.bounds(nlp.layout, lower, upper, task.start, task.goal, **boundary.moving)
+        lbx, ubx = limit_bounds(nlp.layout, lbx, ubx, self.model, task)  # torque and speed limits, motors
+        return {"p": np.concatenate([p, extra]), "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+
+    def initial_point(self, values: Values | None = None, boundary: Boundary | None = None,
+                      guess: Guess | None = None, pseudo_static: bool = False) -> np.ndarray:
+        """The phase's starting point x0 as a solve makes it: the scheme's own guess (Section
+        4.1.4) with the blocks of ``guess`` that the layout has; contact variables from the
+        contact model along it."""
+        values, boundary, guess = _checked(values, Values), _checked(boundary, Boundary), _checked(guess, Guess)
+        task = self.task_with(values, boundary)
+        nlp = self.nlp(pseudo_static)
+        return self._guess(nlp, task, self._numbers(nlp, task, values, boundary)["p"], guess.blocks)
+
+    def solve(self, values: Values | None = None, boundary: Boundary | None = None, guess: Guess | None = None,
+              pseudo_static: bool = True, warm_start: bool = False) -> Result:
+        """Solve with new values and boundary from ``guess`` and return a :class:`Result`.
 
         Parameters
         ----------
-        weights
-            {cost term name: weight} or :class:`ocp.humanoid.Weights`.
-        contact, foot
-            Smooth-contact parameters; feet of the task's foot constraint.
-        start, goal, T, q_lower, q_upper
-            End postures (rad), horizon (s), joint bounds (rad).
-        initial_guess
-            A Result of the same N to start from, instead of the linear interpolation, or
-            {block name: time-major array} (``q`` and ``v``, say; the other blocks as usual).
-        warm_start
-            Start the dynamic stage of PS+D from the pseudo-static multipliers as well as its
-            primal solution, with a small initial barrier parameter.
+        values, boundary, guess
+            :class:`~ocp.inputs.Values`, :class:`~ocp.inputs.Boundary`, :class:`~ocp.inputs.Guess`;
+            None: the task's values and ends, the scheme's guess.
         pseudo_static
-            Solve first without inertial terms and start the full dynamics from it (PS+D).
-        task
-            A whole Task of the same structure, instead of the changes above.
-        fidelity
-            Re-integrate every interval with CVODES and report the errors in
-            ``validation["fidelity"]`` (:mod:`ocp.fidelity`); off saves its time when re-planning.
-        refine, max_intervals
-            Refine the grid until every interval's re-integration error is within ``refine`` rad,
-            with at most ``max_intervals`` intervals (:mod:`ocp.refine`).
-        budget
-            One :class:`ocp.budget.Budget` per budget row the Problem was built with.
-        start_velocity, goal_velocity, goal_node
-            A start and a goal that are not at rest (rad/s, (nq,)); the goal reached at node
-            ``goal_node`` and held to the last node (re-planning, :mod:`ocp.mpc`; schemes whose
-            ``bounds`` take them: the midpoint rule).
-        iterate
-            {"x", "lam_x", "lam_g"}: the dynamic phase's primal-dual start (flat NLP vectors of
-            ``self.nlp(False)``, e.g. a previous solve's shifted ``result.iterate``), with the
-            :data:`WARM_START` settings. Every Result has ``result.iterate`` (the last phase's
-            point; kept in memory only).
-        clock
-            (s0, scale): the time-varying terms read s0 + scale t / T (a re-plan over part of a
-            task, :mod:`ocp.mpc`); for a scheme built with ``clock=True``.
-        coarse
-            Intervals of a coarse grid to solve first (PS+D or D as ``pseudo_static`` says, a
-            Problem of the same kind), its solution sampled onto this grid to start the full
-            dynamics here (D): on long grids the pseudo-static phase from the linear guess
-            diverges (N = 2000); the coarse phases lead the Result's phases. On a grid of more than
-            :data:`COARSE_ABOVE` intervals the full dynamics start from the blocks of
-            :data:`FROM_COARSE` only. "auto" (default):
-            N // 10 on a uniform grid of more than :data:`COARSE_ABOVE` intervals started from the
-            linear guess (no initial_guess, task, moving ends, iterate, clock, budgets or warm_start,
-            which a coarse start refuses, and no refine), else none; None: none.
-        """
-        # A coarse start begins from the linear guess of the task's own values, so it takes none of these.
-        given = [name for name, value in (("initial_guess", initial_guess), ("task", task),
-                                          ("start_velocity", start_velocity), ("goal_velocity", goal_velocity),
-                                          ("goal_node", goal_node), ("iterate", iterate), ("clock", clock))
-                 if value is not None] + (["warm_start"] if warm_start else []) + (["budgets"] if self.budgets else [])
-        if coarse == "auto":
-            long = self.task.grid is None and self.task.N > COARSE_ABOVE
-            coarse = self.task.N // 10 if long and not given and refine is None else None
-        if coarse is not None:
-            if given:
-                raise ValueError(f"coarse starts from the linear guess of the task's own values: it takes none of "
-                                 f"{', '.join(given)}")
-            return self._from_coarse(coarse, weights=weights, contact=contact, foot=foot, start=start, goal=goal,
-                                     T=T, q_lower=q_lower, q_upper=q_upper, pseudo_static=pseudo_static,
-                                     fidelity=fidelity, refine=refine, max_intervals=max_intervals)
-        moving = {k: v for k, v in (("start_velocity", start_velocity), ("goal_velocity", goal_velocity),
-                                    ("goal_node", goal_node)) if v is not None}
-        if refine is not None and (moving or iterate is not None):
-            raise ValueError("refine does not take start_velocity, goal_velocity, goal_node or iterate")
-        if moving and "start_velocity" not in inspect.signature(self.scheme.bounds).parameters:
-            raise ValueError(f"the {self.scheme.name} transcription does not take {', '.join(moving)}")
-        if refine is not None and self.budgets:
-            raise ValueError("refine does not take budgets: refine without them, or solve the refined task")
-        if refine is not None:
-            from ocp.refine import refine as refined
+            Solve without inertia first (PS), then the full dynamics from there (D); False: D only.
+        warm_start
+            Start the dynamic phase from the pseudo-static phase's multipliers too, with the
+            :data:`WARM_START` settings (the thesis's future-work item of Chapter 6).
 
-            return refined(self, refine, max_intervals=max_intervals, log=print if self.verbose else None,
-                           weights=weights, contact=contact, foot=foot, start=start, goal=goal, T=T,
-                           q_lower=q_lower, q_upper=q_upper, initial_guess=initial_guess, warm_start=warm_start,
-                           pseudo_static=pseudo_static, task=task)
+        Strategies that solve several times (a coarse grid first, mesh refinement) and the
+        fidelity check after a solve are in :mod:`ocp.strategies` and :mod:`ocp.fidelity`;
+        ``ocp.solve`` runs them in one call. Every Result has ``result.iterate``, the last
+        phase's primal-dual point (in memory only), for ``Guess(iterate=...)``.
+        """
+        values, boundary, guess = _checked(values, Values), _checked(boundary, Boundary), _checked(guess, Guess)
         t_start = time.perf_counter()
-        if task is None:
-            task = self.with_values(weights, contact, foot, start, goal, T, q_lower, q_upper)
-        elif structure(task) != structure(self.task):
-            raise ValueError(f"task {task.name!r} has another structure than the built one: build a new Problem")
+        task = self.task_with(values, boundary)
         check_task(self.model, task)
         if hasattr(self.scheme, "check"):
             self.scheme.check(task)
-        if initial_guess is not None and not isinstance(initial_guess, (Result, dict)):
-            raise ValueError(f"initial_guess must be a Result, a dict of blocks or None, got {type(initial_guess).__name__}")
-        known = initial_guess.blocks() if isinstance(initial_guess, Result) else initial_guess
-        if known is not None:
-            if np.ndim(known.get("q")) != 2:
-                raise ValueError("initial_guess must hold the joint angles 'q', shape (N + 1, nq)")
-            if np.shape(known["q"])[0] != task.N + 1:
-                raise ValueError(f"initial_guess has {np.shape(known['q'])[0] - 1} intervals, the problem {task.N}")
-        lower, upper = joint_bounds(self.model, task)
+        moving = boundary.moving
+        if moving and "start_velocity" not in inspect.signature(self.scheme.bounds).parameters:
+            raise ValueError(f"the {self.scheme.name} transcription does not take {', '.join(moving)}")
+        known = guess.blocks
+        if known is not None and np.shape(known["q"])[0] != task.N + 1:
+            raise ValueError(f"Guess.blocks has {np.shape(known['q'])[0] - 1} intervals, the problem {task.N}")
         options = {"transcription": self.scheme.name, "transcription_options": scheme_options(self.scheme),
                    "contacts": self.contacts, "inactive": self.inactive,
                    "pseudo_static": pseudo_static, "warm_start": warm_start, "N": task.N, "T": task.T,
@@ -357,33 +333,25 @@ class Problem:
         kinds = [("pseudo_static", True), ("dynamic", False)] if pseudo_static else [("dynamic", False)]
         for name, static in kinds:
             t0 = time.perf_counter()
-            cached = self._key(static) in _CACHE
+            cached = self.is_built(static)
             nlp = self.nlp(static)
-            if iterate is not None and not static:  # a previous solve's primal-dual point (ocp.mpc)
-                duals = {"lam_x0": iterate["lam_x"], "lam_g0": iterate["lam_g"]}
+            if guess.iterate is not None and not static:  # a previous solve's primal-dual point (ocp.mpc)
+                duals = {"lam_x0": guess.iterate["lam_x"], "lam_g0": guess.iterate["lam_g"]}
             ipopt = {**WARM_START, **self.ipopt} if duals is not None else self.ipopt
             solver = nlp.solver(_solver_options(self.verbose, ipopt), f"{task.name}_{name}")
-            scheme = nlp.scheme
-            values = scheme.parameter_values(task)
-            if clock is not None:
-                if "clock" not in values:
-                    raise ValueError(f"clock needs a scheme built with clock=True, not {scheme.name} without it")
-                values["clock"] = tuple(float(c) for c in clock)
-            p = nlp.form.spec.pack(nlp.form.parameter_values(task, values))
-            extra, lbg, ubg = budgeting.values(nlp.block, task, budget if nlp.block.budgets else None)
-            lbx, ubx = scheme.bounds(nlp.layout, lower, upper, task.start, task.goal, **moving)
-            lbx, ubx = limit_bounds(nlp.layout, lbx, ubx, self.model, task)  # torque and speed limits, motors
-            if x is None:
+            numbers = self._numbers(nlp, task, values, boundary)
+            p, lbx, ubx, lbg, ubg = (numbers[k] for k in ("p", "lbx", "ubx", "lbg", "ubg"))
+            if guess.iterate is not None and not static:
+                x0 = np.asarray(guess.iterate["x"], dtype=float)
+                if x0.shape != (nlp.layout.n_variables,) or np.size(duals["lam_g0"]) != nlp.block.ng:
+                    raise ValueError(f"Guess.iterate has {x0.size} variables and {np.size(duals['lam_g0'])} "
+                                     f"constraint multipliers, the problem {nlp.layout.n_variables} and {nlp.block.ng}")
+            elif x is None:
                 x0 = self._guess(nlp, task, p, known)
             elif previous.layout == nlp.layout:
                 x0 = x
             else:  # the previous phase ran another scheme: carry over the blocks both have
                 x0 = self._guess(nlp, task, p, previous.layout.unpack(x))
-            if iterate is not None and not static:
-                x0 = np.asarray(iterate["x"], dtype=float)
-                if x0.shape != (nlp.layout.n_variables,) or np.size(duals["lam_g0"]) != nlp.block.ng:
-                    raise ValueError(f"iterate has {x0.size} variables and {np.size(duals['lam_g0'])} constraint "
-                                     f"multipliers, the problem {nlp.layout.n_variables} and {nlp.block.ng}")
             setup = time.perf_counter() - t0
             if self.verbose:
                 print(f"== {task.name}: {name.replace('_', '-')} stage, {nlp.layout.n_variables} variables, "
@@ -393,7 +361,7 @@ class Problem:
                 nlp.progress.start(f"{task.name}: {name.replace('_', '-')} phase on {task.N} intervals", lbx, ubx,
                                    lbg, ubg)
             t1 = time.perf_counter()
-            sol = _run(solver, x0=x0, p=np.concatenate([p, extra]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **(duals or {}))
+            sol = _run(solver, x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **(duals or {}))
             wall_time = time.perf_counter() - t1
             stats = solver.stats()
             if nlp.progress is not None:
@@ -410,52 +378,21 @@ class Problem:
             ))
             if not phases[-1].success:
                 break  # a failed stage is reported, never used to warm-start the next
-        result = _result(self.model, task, nlp, x, p, np.array(sol["g"]).ravel(), lbx, ubx, phases, options)
+        g = np.array(sol["g"]).ravel()
+        result = _result(self.model, task, nlp, x, p[:nlp.form.spec.size], g, lbx, ubx, phases, options)
         if nlp.block.budgets:  # the budgets' totals, and whether they hold
-            rows, notes = budgeting.report(budget, np.array(sol["g"]).ravel())
+            rows, notes = budgeting.report(values.budget, g)
             result.validation["budgets"] = rows
             result.validation["notes"] += notes
             result.validation["ok"] = result.validation["ok"] and not notes
         result.phases[0].build_time += time.perf_counter() - t_start - sum(
             ph.wall_time + ph.build_time for ph in phases)  # the readout, counted once
-        if fidelity:
-            from ocp import fidelity as check
-
-            result.validation["fidelity"] = check.check(result, self.model)
         result.iterate = {"x": x, "lam_x": np.array(sol["lam_x"]).ravel(), "lam_g": np.array(sol["lam_g"]).ravel()}
         return result
 
-    def _from_coarse(self, coarse, *, pseudo_static, **values) -> Result:
-        """``solve(coarse=...)``: the task on ``coarse`` uniform intervals, then this grid from it."""
-        from ocp.refine import resampled
-
-        if isinstance(coarse, bool) or not isinstance(coarse, (int, np.integer)) or not 0 < coarse < self.task.N:
-            raise ValueError(f"coarse must be a number of intervals between 1 and N - 1 = {self.task.N - 1}, "
-                             f"got {coarse!r}")
-        rough = Problem(self.task.with_options(N=int(coarse), grid=None), model=self.model, transcription=self.scheme,
-                        contacts=self.contacts, inactive=self.inactive, compiled=self.compiled,
-                        parallel=self.parallel, ipopt=self.ipopt, verbose=self.verbose)
-        first = rough.solve(pseudo_static=pseudo_static, fidelity=False,
-                            **{k: v for k, v in values.items() if k not in ("fidelity", "refine", "max_intervals")})
-        if not first.success:
-            return first  # a failed coarse solve is the answer, never a start
-        fine_task = self.with_values(*(values[k] for k in ("weights", "contact", "foot", "start", "goal", "T",
-                                                            "q_lower", "q_upper")))
-        guess = resampled(first, fine_task).blocks()
-        taken = [name for name in guess if self.task.N <= COARSE_ABOVE or name in FROM_COARSE]
-        result = self.solve(initial_guess={name: guess[name] for name in taken}, pseudo_static=False, task=fine_task,
-                            fidelity=values["fidelity"], refine=values["refine"], max_intervals=values["max_intervals"])
-        coarse_phases = [replace(ph, name=f"coarse_{ph.name}") for ph in first.phases]
-        result.phases[:0] = coarse_phases
-        result.options["coarse"] = int(coarse)
-        result.options["from_coarse"] = taken  # the blocks the full dynamics started from
-        return result
-
     def _guess(self, nlp: NLP, task: Task, p: np.ndarray, known: dict | None) -> np.ndarray:
-        """Initial guess: the scheme's own (Section 4.1.4), with the blocks of ``known`` (a
-        previous solution) that this layout has too; contact variables from the contact model
-        along the guess unless known."""
         lay, scheme = nlp.layout, nlp.scheme
+        p = p[:nlp.form.spec.size]  # not budgets'
         nodes = {} if task.grid is None else {"nodes": task.nodes}
         guess = scheme.initial_guess(lay, task.start, task.goal, task.T, **nodes)
         for name, value in (known or {}).items():
@@ -478,6 +415,15 @@ class Problem:
                 forces = np.array(nlp.modelled(x[stage.index], p, stage.data)).T
             guess.update(nlp.form.contact.initial_guess(forces.reshape(shape)))
         return lay.pack(guess)
+
+
+def _checked(value, kind):
+    """``value`` if it is a ``kind`` (an empty one for None), else an error naming both."""
+    if value is None:
+        return kind()
+    if not isinstance(value, kind):
+        raise ValueError(f"expected an ocp.{kind.__name__} (or None), got {type(value).__name__}")
+    return value
 
 
 def _run(solver, **arguments):

@@ -1,8 +1,8 @@
 """Multistart: one task solved from many seeded, perturbed initial guesses; its distinct optima.
 
-Run k starts from :func:`ocp.sweeps.perturbed_guess` with seed ``[seed, k]`` (the straight line
+Run k starts from :func:`ocp.explore.sweeps.perturbed_guess` with seed ``[seed, k]`` (the straight line
 from start to goal bent by random smooth modes of ``scale`` rad); the runs are a sweep
-(:func:`ocp.sweeps.sweep`), so they run on Dask and resume like one. The converged runs are then
+(:func:`ocp.explore.sweeps.sweep`), so they run on Dask and resume like one. The converged runs are then
 grouped: two solutions are the same local optimum when their total costs agree within
 ``cost_tol`` (relative) and their joint angles within ``motion_tol`` rad (root mean square over
 every node and joint); each group is one optimum, represented by its cheapest run.
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp.sweeps import sweep
+from ocp.explore.sweeps import sweep
 
 COST_TOL = 1e-3  # relative cost difference within one optimum
 MOTION_TOL = 0.02  # rad, RMS joint-angle difference within one optimum
@@ -41,7 +41,7 @@ def seeds(seed: int, n: int) -> list[list[int]]:
     return [[int(seed), k] for k in range(n)]
 
 
-def cluster(results: dict, cost_tol: float = COST_TOL, motion_tol: float = MOTION_TOL) -> list[list[str]]:
+def group_optima(results: dict, cost_tol: float = COST_TOL, motion_tol: float = MOTION_TOL) -> list[list[str]]:
     """Group {run id: Result} into optima, cheapest first; each group's first run is its cheapest."""
     order = sorted(results, key=lambda k: sum(results[k].costs.values()))
     groups: list[list[str]] = []
@@ -63,7 +63,7 @@ def cluster(results: dict, cost_tol: float = COST_TOL, motion_tol: float = MOTIO
 def multistart(task, n: int = 16, seed: int = 0, scale: float = 0.3, out=None, base: dict | None = None,
                cost_tol: float = COST_TOL, motion_tol: float = MOTION_TOL, scheduler: str | None = None,
                workers: int | None = None, resume: bool = False, progress: bool = True,
-               client=None) -> tuple[list[Optimum], list[dict]]:
+               client=None, model=None) -> tuple[list[Optimum], list[dict]]:
     """Solve ``task`` from ``n`` perturbed guesses and return its distinct optima and every row.
 
     Parameters
@@ -76,6 +76,8 @@ def multistart(task, n: int = 16, seed: int = 0, scale: float = 0.3, out=None, b
         The sweep's folder.
     base
         Settings of every run (N, mode, backend ...; default PS+D, pinocchio).
+    model
+        The robot.Model of a Task of your own (:func:`ocp.explore.sweeps.sweep`).
     cost_tol, motion_tol
         When two solutions are the same optimum (see the module).
 
@@ -94,11 +96,11 @@ def multistart(task, n: int = 16, seed: int = 0, scale: float = 0.3, out=None, b
 
     runs = [{"perturb": {"seed": s, "scale": float(scale)}} for s in seeds(seed, n)]
     rows = sweep(task, out=out, runs=runs, base=base, scheduler=scheduler, workers=workers, resume=resume,
-                 progress=progress, client=client)
+                 progress=progress, client=client, model=model)
     results = {r["run"]: Result.load(Path(out) / r["result"]) for r in rows if r.get("success")}
-    groups = cluster(results, cost_tol, motion_tol)
+    groups = group_optima(results, cost_tol, motion_tol)
     optima = [Optimum(g[0], g, float(sum(results[g[0]].costs.values())), Path(out) / "runs" / g[0]) for g in groups]
     return optima, rows
 
 
-__all__ = ["COST_TOL", "MOTION_TOL", "Optimum", "cluster", "multistart", "seeds"]
+__all__ = ["COST_TOL", "MOTION_TOL", "Optimum", "group_optima", "multistart", "seeds"]

@@ -17,6 +17,8 @@ from dataclasses import replace
 import numpy as np
 
 from ocp import fidelity
+from ocp.inputs import Boundary, Guess, Values
+from ocp.problem import Problem
 from ocp.result import Result
 
 ORDER = 3  # the local error of one midpoint step falls like h^3
@@ -49,20 +51,25 @@ def resampled(result: Result, task) -> Result:
                    hinge=np.zeros((task.N, 2)), foot_margins=np.zeros((task.N, result.foot_margins.shape[1])))
 
 
-def refine(problem, tol: float, max_intervals: int = 1000, max_rounds: int = 8, log=None, **solve_options) -> Result:
-    """Solve ``problem`` (an :class:`ocp.Problem`), then refine its grid until every interval's
-    re-integration error is within ``tol`` (rad).
+def refine(problem: Problem, tol: float, values: Values | None = None, boundary: Boundary | None = None,
+           guess: Guess | None = None, pseudo_static: bool = True, warm_start: bool = False,
+           max_intervals: int = 1000, max_rounds: int = 8, log=None) -> Result:
+    """Solve ``problem``, then refine its grid until every interval's re-integration error is
+    within ``tol`` (rad); each finer grid's dynamics start from the previous solution.
 
     Returns the last Result; its ``validation["refinement"]`` lists each round (intervals,
-    largest error, iterations, seconds) and says whether ``tol`` was reached and, if not, why.
+    largest error, iterations, seconds) and says whether ``tol`` was reached and, if not, why;
+    ``validation["fidelity"]`` is the last round's fidelity check.
     """
-    from ocp.problem import Problem
-
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
         raise ValueError(f"refine tolerance must be a positive number of radians, got {tol!r}")
+    if problem.budgets:
+        raise ValueError("refine does not take budgets: refine without them, or solve the refined task")
+    boundary = boundary or Boundary()
+    if boundary.moving or (guess is not None and guess.iterate is not None):
+        raise ValueError("refine does not take start_velocity, goal_velocity, goal_node or an iterate")
     t0 = time.perf_counter()
-    solve_options = {k: v for k, v in solve_options.items() if v is not None or k == "initial_guess"}
-    result = problem.solve(fidelity=False, **solve_options)
+    result = problem.solve(values, boundary, guess, pseudo_static=pseudo_static, warm_start=warm_start)
     task, rounds, reason = result.definition, [], None
     for k in range(max_rounds + 1):
         report = fidelity.check(result, problem.model)
@@ -85,13 +92,14 @@ def refine(problem, tol: float, max_intervals: int = 1000, max_rounds: int = 8, 
             reason = f"the next grid would have {len(nodes) - 1} intervals, more than max_intervals = {max_intervals}"
             break
         task = task.with_options(N=len(nodes) - 1, grid=tuple(nodes))
-        finer = Problem(task, model=problem.model, transcription=problem.scheme, contacts=problem.contacts,
-                        inactive=problem.inactive, compiled=problem.compiled, parallel=problem.parallel,
-                        ipopt=problem.ipopt, verbose=problem.verbose)
-        result = finer.solve(initial_guess=resampled(result, task), pseudo_static=False, fidelity=False)
+        # the solved task carries the values: the finer grid's Problem takes them as its own
+        result = problem.for_task(task).solve(guess=Guess(blocks=resampled(result, task)), pseudo_static=False)
     result.validation["fidelity"] = report
     result.validation["refinement"] = {"tol": tol, "reached": reason is None, "reason": reason, "rounds": rounds}
     if reason is not None:
         result.validation.setdefault("notes", []).append(f"refinement to {1000 * tol:g} mrad stopped: {reason}")
         result.validation["ok"] = False
     return result
+
+
+__all__ = ["refine", "resampled", "split"]

@@ -39,6 +39,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from cachetools import LRUCache
 
 import robot
 from ocp.storage import OutputError, dumps_json, write_atomic, write_json
@@ -60,7 +61,7 @@ GRID_NAMES = {
     "L_yH": "weight of L_yH", "T": "horizon, s", "N": "collocation intervals", "max_iter": "Ipopt's iteration limit",
     **{k: "one of " + ", ".join(v) for k, v in CHOICES.items()},
 }
-#: Settings a run may have besides the grid's names (set by ocp.pareto and ocp.multistart).
+#: Settings a run may have besides the grid's names (set by ocp.explore.pareto and ocp.explore.multistart).
 EXTRA = ("weights", "budgets", "guess", "perturb")
 DEFAULTS = {"backend": robot.DEFAULT_BACKEND, "transcription": "midpoint", "contacts": "augmented", "inactive": "minimal",
             "mode": "PS+D"}
@@ -138,13 +139,15 @@ def _task_key(task) -> str:
 
 # -- what a worker does --------------------------------------------------------------------------
 
-_PROBLEMS: dict = {}  # per worker process: one Problem per structure, re-solved run after run
-_TASKS: dict = {}  # benchmark tasks by (name, contact, foot): their postures are searched once
+# Per worker process, the most recent: one Problem per structure, re-solved run after run, and the
+# benchmark tasks by (name, contact, foot), whose postures are searched once.
+_PROBLEMS: LRUCache = LRUCache(maxsize=16)
+_TASKS: LRUCache = LRUCache(maxsize=64)
 
 
 def _task(task, settings: dict):
     """The run's Task: a benchmark's postures are searched again with the run's contact and feet
-    (as :func:`ocp.studies.contact_sweep` does); a given Task keeps its own."""
+    (as :func:`ocp.humanoid.studies.contact_sweep` does); a given Task keeps its own."""
     from ocp.humanoid import FootConstraint, foot_of, humanoid_task
     from robot.contact import ContactModel
     from robot.foot import Foot
@@ -199,12 +202,15 @@ def perturbed_guess(task, model, seed, scale: float) -> dict:
     return {"q": q, "v": v}
 
 
-def execute(task, settings: dict, guess=None) -> tuple[dict, object]:
-    """Solve one run on this process (a Dask worker); returns (its row, its Result or None).
+def execute(task, settings: dict, guess=None, model=None) -> tuple[dict, object]:
+    """Solve one run on this process (a Dask worker) on ``model`` (None: the humanoid of the
+    run's backend); returns (its row, its Result or None).
 
     An exception becomes a failed row naming it: one bad run never stops a sweep.
     """
+    from ocp import fidelity
     from ocp.budget import Budget
+    from ocp.inputs import Guess, of_task
     from ocp.problem import Problem, structure
 
     t0 = time.perf_counter()
@@ -214,20 +220,22 @@ def execute(task, settings: dict, guess=None) -> tuple[dict, object]:
         solved = _task(task, s)
         budgets = [Budget(b["weights"], float(b["limit"]) if b.get("limit") is not None else math.inf)
                    for b in s.get("budgets") or ()]
-        key = (structure(solved), s["backend"], s["transcription"], s["contacts"], s["inactive"], len(budgets),
+        robot_model = model if model is not None else robot.humanoid(s["backend"])
+        # one scattered model per worker: its id keys the NLP cache, run after run
+        key = (id(robot_model), structure(solved), s["transcription"], s["contacts"], s["inactive"], len(budgets),
                s.get("max_iter"))
         if key not in _PROBLEMS:
             ipopt = {"max_iter": int(s["max_iter"])} if s.get("max_iter") else None
-            _PROBLEMS[key] = Problem(solved, model=robot.humanoid(s["backend"]), transcription=s["transcription"],
-                                     contacts=s["contacts"], inactive=s["inactive"], ipopt=ipopt,
-                                     budgets=len(budgets))
+            _PROBLEMS[key] = Problem(solved, robot_model, transcription=s["transcription"], contacts=s["contacts"],
+                                     inactive=s["inactive"], ipopt=ipopt, budgets=len(budgets))
         problem = _PROBLEMS[key]
         if s.get("perturb"):
             guess = perturbed_guess(solved, problem.model, s["perturb"]["seed"], float(s["perturb"]["scale"]))
-        result = problem.solve(task=solved.with_options(weights=_weights(solved, s), **({"T": s["T"]} if "T" in s
-                                                                                         else {})),
-                               pseudo_static=s["mode"] == "PS+D", initial_guess=guess,
-                               budget=budgets or None)
+        values, boundary = of_task(solved.with_options(weights=_weights(solved, s), **({"T": s["T"]} if "T" in s
+                                                                                      else {})))
+        values = replace(values, budget=budgets or None)
+        result = problem.solve(values, boundary, Guess(blocks=guess), pseudo_static=s["mode"] == "PS+D")
+        result.validation["fidelity"] = fidelity.check(result, problem.model)
     except Exception as err:  # noqa: BLE001 (any failure of a run is its row, never the sweep's end)
         row.update(success=False, status=f"error: {type(err).__name__}: {err}", time=time.perf_counter() - t0)
         return row, None
@@ -454,7 +462,7 @@ def read_table(path) -> list[dict]:
 
 def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = None, base: dict | None = None,
           scheduler: str | None = None, workers: int | None = None, resume: bool = False, progress: bool = True,
-          client=None) -> list[dict]:
+          client=None, model=None) -> list[dict]:
     """Solve ``task`` for every combination of ``grid`` (and every dict of ``runs``) on Dask.
 
     Parameters
@@ -480,6 +488,9 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
         Continue the sweep in ``out``, skipping every run that has a row.
     client
         An existing ``distributed.Client`` to use instead (``scheduler`` and ``workers`` ignored).
+    model
+        The :class:`robot.Model` a Task is solved on (a user's robot); None: the humanoid of each
+        run's ``backend`` setting, which a given model replaces (so no run may set it).
 
     Returns
     -------
@@ -498,6 +509,7 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
 
         if task not in TASK_NAMES:
             raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASK_NAMES)}")
+    own_backend = "backend" in (base or {})
     base = {**DEFAULTS, **{k: check_value(k, v) for k, v in (base or {}).items() if k not in EXTRA},
             **{k: v for k, v in (base or {}).items() if k in EXTRA}}
     planned = combinations(check_grid(grid)) if grid else []
@@ -508,6 +520,12 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
         planned.append({k: (v if k in EXTRA else check_value(k, v)) for k, v in extra.items()})
     if not planned:
         raise ValueError("a sweep needs a grid or runs")
+    if model is not None:
+        if isinstance(task, str):
+            raise ValueError("model= is for a Task of your own; a built-in task's name runs on the humanoid")
+        if own_backend or any("backend" in s for s in planned):
+            raise ValueError(f"the sweep runs on the given model {model.name!r}: its runs cannot set a backend")
+        base["backend"] = model.backend  # the table says which dynamics ran
     key = _task_key(task)
     settings = [{**base, **s} for s in planned]
     ids = [run_id(key, s) for s in settings]
@@ -532,22 +550,24 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
                 folder.write_table(ordered())
                 if progress:
                     bar.update()
-                _run_all(dask, task, todo, folder, rows, ids, bar if progress else None, ordered)
+                _run_all(dask, task, todo, folder, rows, ids, bar if progress else None, ordered, model)
         return ordered()
     finally:
         folder.close()
 
 
-def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar, ordered) -> None:
+def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar, ordered, model=None) -> None:
     from distributed import as_completed
 
     from ocp.result import Result
 
     index = {i: n for n, i in enumerate(ids)}
+    # sent once: every run on a worker gets the same model object (and so its built NLPs)
+    shared = client.scatter(model, broadcast=True) if model is not None else None
     futures = {}
     for rid, s in todo:
         guess = Result.load(folder.out / s["guess"]) if s.get("guess") else None
-        future = client.submit(execute, task, s, guess, key=f"getup-run-{rid}", pure=False)
+        future = client.submit(execute, task, s, guess, shared, key=f"getup-run-{rid}", pure=False)
         futures[future] = (rid, s)
     try:
         for future in as_completed(futures):

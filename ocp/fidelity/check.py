@@ -34,71 +34,12 @@ import casadi as ca
 import numpy as np
 
 import robot
+from ocp.fidelity.integrator import MAX_NUM_STEPS, failure_reason, simulator
 from ocp.formulation import contact_points
 from robot.contact import ContactModel
 
 DRIFT_THRESHOLD = 0.1  # rad: the open loop has left the plan when an angle is this far from it
-MAX_NUM_STEPS = 200_000  # CVODES steps per interval before it gives up
 _CONTROL_AT = (0.25, 0.75)  # where inside an interval the control is sampled (fractions of dt)
-
-_INTEGRATORS: dict[tuple, _Simulator] = {}
-
-
-class _Simulator:
-    """The unit-interval integrator of one model and force-point set, and its maps by N."""
-
-    def __init__(self, model, force_points: tuple[int, ...], rtol: float, atol: float, max_num_steps: int,
-                 push_link: int | None = None):
-        nq, nc = model.nq, len(ContactModel.names())
-        self.model, self.force_points, self.nq = model, force_points, nq  # keeps the model (and its id) alive
-        self.push_link = push_link
-        x, s = ca.SX.sym("x", 2 * nq), ca.SX.sym("s")
-        # [u(0); u(1); contact parameters; dt], then [F_x; F_y] on link push_link's CoM when it has one
-        p = ca.SX.sym("p", 2 * nq + nc + 1 + (0 if push_link is None else 2))
-        q, v = x[:nq], x[nq:]
-        u0, u1, dt = p[:nq], p[nq:2 * nq], p[2 * nq + nc]
-        contact = ContactModel.symbolic(dict(zip(ContactModel.names(), ca.vertsplit(p[2 * nq:2 * nq + nc]))))
-        positions, velocities = model.points(q), model.point_velocities(q, v)
-        forces = ca.SX.zeros(2, model.n_points)
-        for k in force_points:
-            forces[:, k] = contact.forces(positions[1, k], velocities[0, k])
-        tau = u0 + s * (u1 - u0) + model.contact_torques(q, forces)
-        if push_link is not None:  # an external force at a link's centre of mass (ocp.simulate.Push)
-            from ocp.simulate import link_com_jacobian
-
-            tau += link_com_jacobian(model, push_link)(q).T @ p[-2:]
-        rhs = ca.vertcat(v, model.forward_dynamics(q, v, tau))
-        self.ode = ca.Function("fidelity_ode", [s, x, p], [dt * rhs], ["s", "x", "p"], ["ode"])
-        options = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
-                   "disable_internal_warnings": True}
-        self.integrator = ca.integrator("fidelity", "cvodes", {"t": s, "x": x, "p": p, "ode": self.ode(s, x, p)},
-                                        0.0, 1.0, options)
-        self.maps: dict[int, ca.Function] = {}
-
-    def mapped(self, N: int) -> ca.Function:
-        if N not in self.maps:
-            self.maps[N] = self.integrator.map(N)
-        return self.maps[N]
-
-    def run(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """One interval: the state (2 nq) at its end."""
-        return np.array(self.integrator(x0=x0, p=p)["xf"]).ravel()
-
-
-def simulator(model, force_points, rtol: float = 1e-8, atol: float = 1e-10,
-              max_num_steps: int = MAX_NUM_STEPS, push_link: int | None = None) -> _Simulator:
-    """The cached integrator of ``model`` with contact forces on ``force_points`` (indices).
-
-    Its parameters are ``p = [u(0); u(1); contact parameters; dt]`` (2 nq + 5 values: the
-    control at the interval's start and end, N m; :class:`ContactModel` values; the interval's
-    length, s), followed by ``[F_x; F_y]`` (N), a force on the centre of mass of link
-    ``push_link`` (an index into ``model.params.link_names``), when it is not None.
-    """
-    key = (id(model), tuple(force_points), float(rtol), float(atol), int(max_num_steps), push_link)
-    if key not in _INTEGRATORS:
-        _INTEGRATORS[key] = _Simulator(model, tuple(force_points), rtol, atol, max_num_steps, push_link)
-    return _INTEGRATORS[key]
-
 
 def result_model(result, model=None):
     """The model a Result was solved with: ``model`` if given (checked), else the humanoid."""
@@ -141,14 +82,6 @@ def _controls(result) -> np.ndarray:
 def _percentile(values: np.ndarray, pct: float) -> float:
     # "higher": an actual value (no interpolation between inf and a number)
     return float(np.percentile(values, pct, method="higher")) if values.size else math.nan
-
-
-def _reason(err: Exception, max_num_steps: int) -> str:
-    """The last line of casadi's message, without its source location."""
-    text = str(err).strip().splitlines()
-    last = text[-1] if text else type(err).__name__
-    last = last.split(": ", 1)[-1] if "cvodes_interface" in last else last
-    return f"{last} (more than max_num_steps = {max_num_steps} steps)" if "TOO_MUCH_WORK" in last else last
 
 
 def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_threshold: float = DRIFT_THRESHOLD,
@@ -217,7 +150,7 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
             try:
                 ends[i] = sim.run(x0[i], p[i])
             except RuntimeError as err:
-                failures.append({"interval": i, "reason": _reason(err, max_num_steps)})
+                failures.append({"interval": i, "reason": failure_reason(err, max_num_steps)})
     with np.errstate(invalid="ignore"):
         angle = np.abs(ends[:, :nq] - q[1:]).max(axis=1)
         velocity = np.abs(ends[:, nq:] - v[1:]).max(axis=1)
@@ -238,7 +171,7 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
         try:
             loop[i + 1] = sim.run(loop[i], p[i])
         except RuntimeError as err:
-            failure = {"interval": i, "reason": _reason(err, max_num_steps)}
+            failure = {"interval": i, "reason": failure_reason(err, max_num_steps)}
             break
         if not np.all(np.isfinite(loop[i + 1])):
             loop[i + 1] = np.nan
@@ -297,4 +230,4 @@ def summary(report: dict) -> str:
     return text
 
 
-__all__ = ["DRIFT_THRESHOLD", "check", "result_model", "simulator", "summary"]
+__all__ = ["DRIFT_THRESHOLD", "check", "result_model", "summary"]

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp.sweeps import sweep
+from ocp.explore.sweeps import sweep
 
 HULL_TOL = 1e-3  # relative height above the convex hull that makes a point unsupported
 
@@ -150,7 +150,7 @@ def simplex(m: int, n: int) -> list[tuple[float, ...]]:
 
 def pareto(task, terms=("L_u", "L_qd"), out=None, weighted: int = 9, epsilons: int = 8, rest: float = 1.0,
            base: dict | None = None, scheduler: str | None = None, workers: int | None = None,
-           resume: bool = False, progress: bool = True, client=None) -> Front:
+           resume: bool = False, progress: bool = True, client=None, model=None) -> Front:
     """The Pareto front of ``task`` between ``terms``, by weighted sums and by epsilon constraints.
 
     Parameters
@@ -167,8 +167,8 @@ def pareto(task, terms=("L_u", "L_qd"), out=None, weighted: int = 9, epsilons: i
         Bounds per bounded objective, spread strictly between the weighted-sum anchors.
     rest
         rho: the factor on the other terms' weights in every objective.
-    base, scheduler, workers, resume, progress, client
-        As for :func:`ocp.sweeps.sweep` (``base`` sets N, backend and the like).
+    base, scheduler, workers, resume, progress, client, model
+        As for :func:`ocp.explore.sweeps.sweep` (``base`` sets N, backend and the like).
     """
     from ocp.humanoid import humanoid_task
 
@@ -178,7 +178,8 @@ def pareto(task, terms=("L_u", "L_qd"), out=None, weighted: int = 9, epsilons: i
     definition = humanoid_task(task) if isinstance(task, str) else task
     f_weights = objectives(definition, tuple(terms), rest)
     measure = [{"weights": _plain(w), "limit": None} for w in f_weights]
-    common = dict(base=base, scheduler=scheduler, workers=workers, resume=resume, progress=progress, client=client)
+    common = dict(base=base, scheduler=scheduler, workers=workers, resume=resume, progress=progress, client=client,
+                  model=model)
 
     alphas = simplex(len(terms), weighted)
     runs = [{"weights": _plain(_combine(f_weights, a)), "budgets": measure} for a in alphas]

@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass
 import casadi as ca
 import numpy as np
 
-from ocp.fidelity import MAX_NUM_STEPS, _reason, simulator
+from ocp.fidelity.integrator import MAX_NUM_STEPS, failure_reason, link_com, link_com_jacobian, simulator
 from ocp.formulation import contact_points
 from ocp.result import Phase, Result, versions
 from ocp.terms import Point
@@ -101,29 +101,6 @@ def link_index(model, link: str) -> int:
     if link not in names:
         raise ValueError(f"unknown link {link!r}; the links of {model.name} are {', '.join(names)}")
     return names.index(link)
-
-
-def link_com_jacobian(model, link: int) -> ca.Function:
-    """``J(q)`` (2 x nq) of link ``link``'s centre of mass: its velocity is J v.
-
-    Link k runs from point k to point k + 1 with its centre of mass on that line, a_k - c_k
-    from its joint (:class:`robot.params.HumanoidParams`), so it is the points' Jacobians
-    interpolated: the same for every backend of the humanoid.
-    """
-    p = model.params
-    frac = (p.a[link] - p.c[link]) / p.a[link]
-    q = ca.SX.sym("q", model.nq)
-    J = (1 - frac) * model.point_jacobians[link](q) + frac * model.point_jacobians[link + 1](q)
-    return ca.Function("link_com_jacobian", [q], [J], ["q"], ["J"])
-
-
-def link_com(model, link: int) -> ca.Function:
-    """``c(q)`` (2,): link ``link``'s centre of mass, m."""
-    p = model.params
-    frac = (p.a[link] - p.c[link]) / p.a[link]
-    q = ca.SX.sym("q", model.nq)
-    P = model.points(q)
-    return ca.Function("link_com", [q], [(1 - frac) * P[:, link] + frac * P[:, link + 1]], ["q"], ["c"])
 
 
 class Violation(Exception):
@@ -236,7 +213,7 @@ class Simulation:
             try:
                 x_next = self.ode.run(x, p)
             except RuntimeError as err:
-                raise Violation(a, f"CVODES failed ({_reason(err, self.max_num_steps)})") from None
+                raise Violation(a, f"CVODES failed ({failure_reason(err, self.max_num_steps)})") from None
             if not np.all(np.isfinite(x_next)):
                 raise Violation(a, "the integration gave a non-finite state")
             self.check(b, x_next, u, push)  # the step's end, with the step's torques and push

@@ -10,8 +10,9 @@ import statistics
 from dataclasses import replace
 
 from ocp.humanoid import BENCHMARKS, foot_of, humanoid_task
+from ocp.inputs import Boundary, Values
 from ocp.problem import Problem
-from ocp.solver import solve
+from ocp.strategies import solve
 
 COLUMNS = [("embedded", "D"), ("embedded", "PS+D"), ("augmented", "D"), ("augmented", "PS+D")]
 
@@ -112,7 +113,7 @@ def contact_sweep(task, model, parameter: str, values, repeats: int = 1) -> list
     searched again with the swept contact parameters (the postures that can be held still
     depend on them), any other task keeps its own.
     """
-    problem = Problem(task, model=model)
+    problem = Problem(task, model)
     rows = []
     for value in values:
         contact = replace(task.contact, **{parameter: float(value)})
@@ -120,7 +121,7 @@ def contact_sweep(task, model, parameter: str, values, repeats: int = 1) -> list
         if task.name in BENCHMARKS:
             swept = humanoid_task(task.name, model=model, contact=contact, foot=foot_of(task))
             ends = {"start": swept.start, "goal": swept.goal}
-        result, medians = repeat(lambda: problem.solve(contact=contact, **ends), repeats)
+        result, medians = repeat(lambda: problem.solve(Values(contact=contact), Boundary(**ends)), repeats)
         rows.append({"value": float(value), "result": result, "iterations": [p.iterations for p in result.phases],
                      "times": medians, "penetration": hand_penetration(result), "success": result.success,
                      "start": ends.get("start", task.start), "goal": ends.get("goal", task.goal)})
@@ -137,10 +138,10 @@ def single_cost_terms(task, model, factor: float = 1e-3) -> dict:
     Returns {kept weight ("u", "qd", "qdd", "hand", or the term's name): Result}; one Problem
     serves every variant.
     """
-    problem = Problem(task, model=model)
+    problem = Problem(task, model)
     scaled = {name: tuple(factor * x for x in w) if isinstance(w, tuple) else factor * w
               for name, w in task.weights.items()}
-    return {WEIGHT_KEYS.get(kept, kept): problem.solve(weights={**scaled, kept: w}, pseudo_static=False)
+    return {WEIGHT_KEYS.get(kept, kept): problem.solve(Values(weights={**scaled, kept: w}), pseudo_static=False)
             for kept, w in task.weights.items()}
 
 

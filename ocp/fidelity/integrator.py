@@ -1,0 +1,103 @@
+"""The robot's ODE under the contact law, integrated by CVODES: what the fidelity check re-runs
+plans with and the simulator steps through.
+
+The state is x = (q, v); the control is affine in time over each unit interval, the contact
+forces are the task's smooth law on its contact points, and an optional force acts on one
+link's centre of mass (a push).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from robot.contact import ContactModel
+
+MAX_NUM_STEPS = 200_000  # CVODES steps per interval before it gives up
+
+_INTEGRATORS: dict[tuple, Integrator] = {}
+
+
+class Integrator:
+    """The unit-interval integrator of one model and force-point set, and its maps by N."""
+
+    def __init__(self, model, force_points: tuple[int, ...], rtol: float, atol: float, max_num_steps: int,
+                 push_link: int | None = None):
+        nq, nc = model.nq, len(ContactModel.names())
+        self.model, self.force_points, self.nq = model, force_points, nq  # keeps the model (and its id) alive
+        self.push_link = push_link
+        x, s = ca.SX.sym("x", 2 * nq), ca.SX.sym("s")
+        # [u(0); u(1); contact parameters; dt], then [F_x; F_y] on link push_link's CoM when it has one
+        p = ca.SX.sym("p", 2 * nq + nc + 1 + (0 if push_link is None else 2))
+        q, v = x[:nq], x[nq:]
+        u0, u1, dt = p[:nq], p[nq:2 * nq], p[2 * nq + nc]
+        contact = ContactModel.symbolic(dict(zip(ContactModel.names(), ca.vertsplit(p[2 * nq:2 * nq + nc]))))
+        positions, velocities = model.points(q), model.point_velocities(q, v)
+        forces = ca.SX.zeros(2, model.n_points)
+        for k in force_points:
+            forces[:, k] = contact.forces(positions[1, k], velocities[0, k])
+        tau = u0 + s * (u1 - u0) + model.contact_torques(q, forces)
+        if push_link is not None:  # an external force at a link's centre of mass (ocp.fidelity.simulate.Push)
+            tau += link_com_jacobian(model, push_link)(q).T @ p[-2:]
+        rhs = ca.vertcat(v, model.forward_dynamics(q, v, tau))
+        self.ode = ca.Function("fidelity_ode", [s, x, p], [dt * rhs], ["s", "x", "p"], ["ode"])
+        options = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
+                   "disable_internal_warnings": True}
+        self.integrator = ca.integrator("fidelity", "cvodes", {"t": s, "x": x, "p": p, "ode": self.ode(s, x, p)},
+                                        0.0, 1.0, options)
+        self.maps: dict[int, ca.Function] = {}
+
+    def mapped(self, N: int) -> ca.Function:
+        if N not in self.maps:
+            self.maps[N] = self.integrator.map(N)
+        return self.maps[N]
+
+    def run(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """One interval: the state (2 nq) at its end."""
+        return np.array(self.integrator(x0=x0, p=p)["xf"]).ravel()
+
+
+def simulator(model, force_points, rtol: float = 1e-8, atol: float = 1e-10,
+              max_num_steps: int = MAX_NUM_STEPS, push_link: int | None = None) -> Integrator:
+    """The cached integrator of ``model`` with contact forces on ``force_points`` (indices).
+
+    Its parameters are ``p = [u(0); u(1); contact parameters; dt]`` (2 nq + 5 values: the
+    control at the interval's start and end, N m; :class:`ContactModel` values; the interval's
+    length, s), followed by ``[F_x; F_y]`` (N), a force on the centre of mass of link
+    ``push_link`` (an index into ``model.params.link_names``), when it is not None.
+    """
+    key = (id(model), tuple(force_points), float(rtol), float(atol), int(max_num_steps), push_link)
+    if key not in _INTEGRATORS:
+        _INTEGRATORS[key] = Integrator(model, tuple(force_points), rtol, atol, max_num_steps, push_link)
+    return _INTEGRATORS[key]
+
+
+def link_com_jacobian(model, link: int) -> ca.Function:
+    """``J(q)`` (2 x nq) of link ``link``'s centre of mass: its velocity is J v.
+
+    Link k runs from point k to point k + 1 with its centre of mass on that line, a_k - c_k
+    from its joint (:class:`robot.params.HumanoidParams`), so it is the points' Jacobians
+    interpolated: the same for every backend of the humanoid.
+    """
+    p = model.params
+    frac = (p.a[link] - p.c[link]) / p.a[link]
+    q = ca.SX.sym("q", model.nq)
+    J = (1 - frac) * model.point_jacobians[link](q) + frac * model.point_jacobians[link + 1](q)
+    return ca.Function("link_com_jacobian", [q], [J], ["q"], ["J"])
+
+
+def link_com(model, link: int) -> ca.Function:
+    """``c(q)`` (2,): link ``link``'s centre of mass, m."""
+    p = model.params
+    frac = (p.a[link] - p.c[link]) / p.a[link]
+    q = ca.SX.sym("q", model.nq)
+    P = model.points(q)
+    return ca.Function("link_com", [q], [(1 - frac) * P[:, link] + frac * P[:, link + 1]], ["q"], ["c"])
+
+
+def failure_reason(err: Exception, max_num_steps: int) -> str:
+    """The last line of casadi's message, without its source location."""
+    text = str(err).strip().splitlines()
+    last = text[-1] if text else type(err).__name__
+    last = last.split(": ", 1)[-1] if "cvodes_interface" in last else last
+    return f"{last} (more than max_num_steps = {max_num_steps} steps)" if "TOO_MUCH_WORK" in last else last

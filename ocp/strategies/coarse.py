@@ -1,0 +1,63 @@
+"""A coarse grid first: solve the task on fewer intervals, then start the full grid from it.
+
+On long grids the pseudo-static phase from the linear guess diverges (N = 2000; N = 1000
+converges), so ``ocp.solve`` starts grids of more than :data:`ocp.problem.LONG_GRID` intervals
+from a coarse solve on a tenth of them. There the full dynamics take the coarse motion and
+torques only (:data:`FROM_COARSE`), their contact forces from the contact law along that motion:
+the coarse grid's forces, interpolated, disagree with the law at the fine grid's states (it is
+exponential in the height). At N = 2000 the closed-form backend then did not converge in 500
+iterations; from the law's forces it converged in 278, Pinocchio's in 170 (254 from the
+interpolated ones), both to the same optimum (benchmarks/long_grid.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ocp.inputs import Boundary, Guess, Values
+from ocp.problem import LONG_GRID, Problem
+from ocp.result import Result
+from ocp.strategies.refine import resampled
+
+#: The blocks the full dynamics on a long grid take from the coarse solve (see the module).
+FROM_COARSE = ("q", "v", "u")
+
+
+def auto_intervals(problem: Problem) -> int | None:
+    """The coarse grid ``ocp.solve(coarse="auto")`` uses: N // 10 on a uniform grid longer than
+    :data:`LONG_GRID`, else None (no coarse start)."""
+    task = problem.task
+    return task.N // 10 if task.grid is None and task.N > LONG_GRID else None
+
+
+def coarse_start(problem: Problem, intervals: int, values: Values | None = None, boundary: Boundary | None = None,
+                 pseudo_static: bool = True) -> Result:
+    """Solve ``problem``'s task on ``intervals`` uniform intervals (PS+D or D as
+    ``pseudo_static`` says), then ``problem`` (D) from that solution sampled onto its grid.
+
+    The coarse phases lead the Result's phases (named ``coarse_...``); ``options["coarse"]`` is
+    the coarse grid and ``options["from_coarse"]`` the blocks the fine solve started from. A
+    failed coarse solve is the answer, never a start.
+    """
+    N = problem.task.N
+    if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or not 0 < intervals < N:
+        raise ValueError(f"coarse must be a number of intervals between 1 and N - 1 = {N - 1}, got {intervals!r}")
+    boundary = boundary or Boundary()
+    if boundary.moving:
+        raise ValueError(f"a coarse start takes ends at rest: it does not take {', '.join(boundary.moving)}")
+    rough = problem.for_task(problem.task.with_options(N=int(intervals), grid=None))
+    first = rough.solve(values, boundary, pseudo_static=pseudo_static)
+    if not first.success:
+        return first
+    guess = resampled(first, problem.task_with(values, boundary)).blocks()
+    taken = [name for name in guess if N <= LONG_GRID or name in FROM_COARSE]
+    result = problem.solve(values, boundary, Guess(blocks={name: guess[name] for name in taken}), pseudo_static=False)
+    result.phases[:0] = [replace(ph, name=f"coarse_{ph.name}") for ph in first.phases]
+    result.options["coarse"] = int(intervals)
+    result.options["from_coarse"] = taken
+    return result
+
+
+__all__ = ["FROM_COARSE", "auto_intervals", "coarse_start"]

@@ -18,11 +18,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ocp import sweeps as sw
+import ocp
+import robot
 from ocp.budget import Budget
+from ocp.explore import sweeps as sw
+from ocp.explore.pareto import lower_hull, non_dominated, pareto, supported
 from ocp.humanoid import humanoid_task
-from ocp.pareto import lower_hull, non_dominated, pareto, supported
 from ocp.problem import Problem
+from ocp.result import Result
 
 N = 16  # small enough for seconds per run, large enough to converge like N = 100
 
@@ -102,7 +105,7 @@ def test_budget_derivatives_match_casadi_automatic_ones(models, rng):
     own = nlp.form.spec.pack(nlp.form.parameter_values(task, problem.scheme.parameter_values(task)))
     budgets = [Budget({"L_u": task.weights["L_u"], "L_yH": 3.0}), Budget({"L_qd": 2.0, "L_qdd": 0.5})]
     p0 = np.concatenate([own * rng.uniform(0.5, 1.5, own.size), *[b.vector(task) for b in budgets]])
-    x0 = problem._guess(nlp, task, p0[:own.size], None) + 0.05 * rng.standard_normal(block.nx)
+    x0 = problem.initial_point() + 0.05 * rng.standard_normal(block.nx)
     lf, lg = 0.7, rng.standard_normal(g.numel())
     grad_ref, jac_ref, hess_ref = (np.array(ca.densify(m)) for m in reference(x0, p0, lf, lg))
     _, grad = block.options["grad_f"](x0, p0)
@@ -170,9 +173,27 @@ def test_sweep_on_two_workers_matches_direct_solves(local_sweep, models):
         from robot.contact import ContactModel
 
         task = humanoid_task("supine_to_standing", contact=replace(ContactModel(), kappa=r["kappa"])).with_options(N=N)
-        direct = Problem(task, model=models["pinocchio"]).solve(weights={"L_yH": r["L_yH"]})
+        direct = Problem(task, models["pinocchio"]).solve(ocp.Values(weights={"L_yH": r["L_yH"]}))
         assert direct.iterations == r["iterations"]
         assert sum(direct.costs.values()) == pytest.approx(r["cost"], rel=1e-9)
+
+
+@pytest.mark.solve
+def test_a_sweep_of_a_users_task_runs_on_its_own_model(tmp_path):
+    """A Task of another robot (the acrobot) with its model: every run solves on that model,
+    not on the humanoid (the bug of issue 19), and a backend setting is refused."""
+    acrobot = robot.load_urdf(robot.EXAMPLES / "acrobot.urdf", points=["shoulder", "elbow", "tip"])
+    task = ocp.Task(name="acrobot_swing_up", start=(0.0, 0.0), goal=(np.pi, 0.0), contacts=(), ground=False,
+                    costs=(ocp.Torque((1.0, 1.0)), ocp.Velocity(0.1)), N=30, T=4.0)
+    rows = sw.sweep(task, {"T": [3.5, 4.0]}, out=tmp_path / "s", base={"mode": "D"}, workers=1, progress=False,
+                    model=acrobot)
+    assert [r["success"] for r in rows] == [True, True]
+    for r in rows:
+        result = Result.load(tmp_path / "s" / r["result"])
+        assert result.model["name"] == "acrobot" and result.q.shape == (31, 2)
+        assert result.t[-1] == pytest.approx(r["T"])
+    with pytest.raises(ValueError, match="cannot set a backend"):
+        sw.sweep(task, {"backend": ["closed_form"]}, out=tmp_path / "t", model=acrobot)
 
 
 @pytest.mark.solve
@@ -282,7 +303,7 @@ def test_epsilon_constraint_bounds_hold_and_the_front_is_filtered(tmp_path):
 
 @pytest.mark.solve
 def test_multistart_guesses_are_seeded_and_optima_partition_the_runs(tmp_path, models):
-    from ocp.multistart import multistart
+    from ocp.explore.multistart import multistart
 
     task = humanoid_task("standing_to_supine").with_options(N=N)
     a = sw.perturbed_guess(task, models["pinocchio"], [0, 1], 0.3)

@@ -105,6 +105,12 @@ _CACHE: LRUCache = LRUCache(maxsize=CACHE_SIZE)
 _PROGRESS_NAMES = itertools.count()  # casadi Callbacks need distinct names
 
 
+def clear_cache() -> None:
+    """Forget every built NLP: the next Problem builds its own again (from the compiled
+    derivatives on disk when their C is unchanged)."""
+    _CACHE.clear()
+
+
 def structure(task: Task) -> tuple:
     """What a Task fixes in the NLP's shape: a new value of anything else is a parameter."""
     return (task.N, task.grid, len(task.start), task.contacts, task.ground, tuple(t.structure() for t in task.terms))
@@ -267,14 +273,19 @@ class Problem:
         task = self.task_with(values, boundary)
         return self._numbers(self.nlp(pseudo_static), task, values, boundary)
 
-    def _numbers(self, nlp: NLP, task: Task, values: Values, boundary: Boundary) -> dict[str, np.ndarray]:
-        scheme = nlp.scheme
-        own = scheme.parameter_values(task)
+    @staticmethod
+    def _parameters(nlp: NLP, task: Task, values: Values) -> np.ndarray:
+        """The NLP's own parameters (the budgets' entries aside)."""
+        own = nlp.scheme.parameter_values(task)
         if values.clock is not None:
             if "clock" not in own:
-                raise ValueError(f"Values.clock needs a scheme built with clock=True, not {scheme.name} without it")
+                raise ValueError(f"Values.clock needs a scheme built with clock=True, not {nlp.scheme.name} without it")
             own["clock"] = values.clock
-        p = nlp.form.spec.pack(nlp.form.parameter_values(task, own))
+        return nlp.form.spec.pack(nlp.form.parameter_values(task, own))
+
+    def _numbers(self, nlp: NLP, task: Task, values: Values, boundary: Boundary) -> dict[str, np.ndarray]:
+        scheme = nlp.scheme
+        p = self._parameters(nlp, task, values)
         extra, lbg, ubg = budgeting.values(nlp.block, task, values.budget if nlp.block.budgets else None)
         lower, upper = joint_bounds(self.model, task)
         lbx, ubx = scheme.bounds(nlp.layout, lower, upper, task.start, task.goal, **boundary.moving)
@@ -289,7 +300,7 @@ class Problem:
         values, boundary, guess = _checked(values, Values), _checked(boundary, Boundary), _checked(guess, Guess)
         task = self.task_with(values, boundary)
         nlp = self.nlp(pseudo_static)
-        return self._guess(nlp, task, self._numbers(nlp, task, values, boundary)["p"], guess.blocks)
+        return self._guess(nlp, task, self._parameters(nlp, task, values), guess.blocks)
 
     def solve(self, values: Values | None = None, boundary: Boundary | None = None, guess: Guess | None = None,
               pseudo_static: bool = True, warm_start: bool = False) -> Result:

@@ -13,6 +13,7 @@ import pytest
 
 from ocp.contacts import FORMULATIONS
 from ocp.humanoid import humanoid_task
+from ocp.inputs import Values
 from ocp.problem import Problem
 from ocp.result import Result
 from ocp.transcriptions import TRANSCRIPTIONS, MultipleShooting
@@ -36,7 +37,7 @@ def humanoid_results(models):
     for pair in PAIRS:
         scheme, contact, N = HUMANOID_SCHEMES.get(pair[0], (pair[0], None, 20))
         results[pair] = Problem(task.with_options(N=N), model=models["pinocchio"], transcription=scheme,
-                                contacts=pair[1]).solve(contact=contact)
+                                contacts=pair[1]).solve(Values(contact=contact))
     return results
 
 
@@ -56,7 +57,7 @@ def test_assembled_derivatives_match_casadi_automatic_ones(models, rng, transcri
         ca.gradient(f, x), ca.jacobian(g, x), ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])])
     values = nlp.form.parameter_values(task, problem.scheme.parameter_values(task))
     p0 = nlp.form.spec.pack(values) * rng.uniform(0.5, 1.5, nlp.form.spec.size)  # every parameter matters
-    x0 = problem._guess(nlp, task, p0, None)
+    x0 = problem.initial_point()
     x0 = x0 + 0.05 * rng.standard_normal(x0.size)
     lf, lg = 0.7, rng.standard_normal(g.numel())
     grad_ref, jac_ref, hess_ref = (np.array(ca.densify(m)) for m in reference(x0, p0, lf, lg))

@@ -198,11 +198,10 @@ def test_another_robot_needs_its_model_and_integrators_are_built_once(pendulum, 
     with pytest.raises(ValueError, match="model="):
         fidelity.check(exact_swing)
     fidelity.check(exact_swing, model=pendulum)
-    count = len(fidelity._INTEGRATORS)
-    sim = fidelity.simulator(pendulum, ())
+    sim = fidelity.simulator(pendulum, ())  # the one the check built
+    assert 30 in sim.maps  # its map over the 30 intervals, kept
     fidelity.check(exact_swing, model=pendulum)
-    assert len(fidelity._INTEGRATORS) == count and fidelity.simulator(pendulum, ()) is sim
-    assert 30 in sim.maps
+    assert fidelity.simulator(pendulum, ()) is sim
     quick = fidelity.check(exact_swing, model=pendulum, open_loop=False)
     assert quick["angle_errors"] == fidelity.check(exact_swing, model=pendulum)["angle_errors"]
     assert quick["open_loop_q"] is None and quick["drift_time"] is None and quick["open_loop_final_angle_error"] is None

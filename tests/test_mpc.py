@@ -10,9 +10,10 @@ import robot
 from ocp import mpc
 from ocp.cli import BAD_INPUT, main
 from ocp.humanoid import foot_of, humanoid_task
+from ocp.inputs import Boundary, Guess, Values
 from ocp.problem import Problem
 from ocp.result import Result
-from ocp.simulate import GOAL_TOL, Push
+from ocp.fidelity.simulate import GOAL_TOL, Push
 from ocp.transcriptions import Midpoint
 
 
@@ -27,7 +28,7 @@ def plan():
     goal, _ = postures.nearest_feasible(robot.humanoid("closed_form"), raised, base.contacts, base.contact,
                                         foot_of(base))
     task = base.with_options(name="raise_arms", start=base.goal, goal=tuple(goal), N=20, T=1.0)
-    result = Problem(task, model=robot.humanoid("pinocchio")).solve(fidelity=False)
+    result = Problem(task, model=robot.humanoid("pinocchio")).solve()
     assert result.success, result.summary()
     return result
 
@@ -70,9 +71,9 @@ def test_a_re_plan_from_the_plans_own_state_is_the_plan(plan, models):
     aim = replanner.targets(k)
     assert aim["goal_node"] == plan.q.shape[0] - 1 - k
     start = np.clip(plan.q[k], replanner.lower, replanner.upper)  # Ipopt's bound relaxation: 1e-8
-    again = replanner.problem.solve(start=start, start_velocity=plan.v[k], goal_node=aim["goal_node"],
-                                    clock=(k / replanner.N, 1.0), initial_guess=mpc._along(plan, k, replanner.N),
-                                    pseudo_static=False, fidelity=False)
+    again = replanner.problem.solve(Values(clock=(k / replanner.N, 1.0)),
+                                    Boundary(start=start, start_velocity=plan.v[k], goal_node=aim["goal_node"]),
+                                    Guess(mpc.window(plan, k, replanner.N)), pseudo_static=False)
     assert again.success, again.summary()
     np.testing.assert_allclose(again.q[:aim["goal_node"] + 1], plan.q[k:], atol=1e-5)
     np.testing.assert_allclose(again.q[aim["goal_node"]:], np.broadcast_to(plan.q[-1], again.q[aim["goal_node"]:].shape),
@@ -127,10 +128,9 @@ def _re_plan(plan, replanner, k: int):
     aim = replanner.targets(k)
     aim["clock"] = (k / replanner.N, replanner.horizon / replanner.N)
     aim["q_lower"], aim["q_upper"] = replanner.lower, replanner.upper
-    solved = replanner.problem.solve(start=q, start_velocity=v, goal=aim["goal"], goal_velocity=aim["goal_velocity"],
-                                     goal_node=aim["goal_node"], clock=aim["clock"],
-                                     initial_guess=mpc._along(plan, k, replanner.horizon), pseudo_static=False,
-                                     fidelity=False)
+    values, boundary = replanner.inputs(q, v, aim)
+    solved = replanner.problem.solve(values, boundary, Guess(mpc.window(plan, k, replanner.horizon)),
+                                     pseudo_static=False)
     assert solved.success, solved.summary()
     return q, v, aim, solved
 
@@ -143,7 +143,7 @@ def test_a_re_plan_that_holds_the_goal_is_not_overconstrained(plan, models, capf
     replanner = mpc.Replanner(plan, models["pinocchio"])
     q, v, aim, solved = _re_plan(plan, replanner, k=15)
     assert aim["goal_node"] == 10
-    numbers = replanner.numbers(q, v, aim)
+    numbers = replanner.problem.numbers(*replanner.inputs(q, v, aim))
     equalities = np.sum(numbers["lbx"] == numbers["ubx"]) + np.sum(numbers["lbg"] == numbers["ubg"])
     assert equalities <= len(numbers["lbx"])
     assert "overconstrained" not in capfd.readouterr().err
@@ -166,12 +166,13 @@ def test_an_rti_step_from_a_converged_re_plan_does_not_move(plan, models, hessia
     replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti", hessian=hessian, qpsol=qpsol,
                               qpsol_options=options)
     q, v, aim, solved = _re_plan(plan, replanner, k=5)
-    step = replanner.rti.step(solved.iterate, **replanner.numbers(q, v, aim))
+    step = replanner.rti.step(solved.iterate, **replanner.problem.numbers(*replanner.inputs(q, v, aim)))
     assert step["success"], step["status"]
     u = replanner.problem.nlp(False).layout.unpack(step["step"])["u"]
     assert np.abs(u).max() < 5e-3  # N m (ProxQP's and Ipopt's tolerances), against torques of tens of N m
     # the same point with another clock (the hand-height term's time) is not a solution: 0.07 N m
-    wrong = replanner.rti.step(solved.iterate, **replanner.numbers(q, v, {**aim, "clock": (0.0, 0.5)}))
+    other_clock = replanner.problem.numbers(*replanner.inputs(q, v, {**aim, "clock": (0.0, 0.5)}))
+    wrong = replanner.rti.step(solved.iterate, **other_clock)
     assert wrong["success"] and np.abs(replanner.problem.nlp(False).layout.unpack(wrong["step"])["u"]).max() > 0.03
 
 
@@ -267,8 +268,8 @@ def test_the_rti_cost_hessian_is_the_costs_made_convex_piece_by_piece(models):
     x = np.random.default_rng(7).standard_normal(nlp.block.nx)
     cost = nlp.block.options["hess_lag"](x, p, 1.0, np.zeros(nlp.block.ng))
     cost = np.array(ca.DM(cost + ca.triu(cost, False).T))
-    convex = np.array(ca.DM(mpc._CostCurvature(nlp, 0.0)(x, p)))
-    damped = np.array(ca.DM(mpc._CostCurvature(nlp, 0.5)(x, p)))
+    convex = np.array(ca.DM(mpc.CostCurvature(nlp, 0.0)(x, p)))
+    damped = np.array(ca.DM(mpc.CostCurvature(nlp, 0.5)(x, p)))
     assert np.linalg.eigvalsh(cost).min() < -1.0
     assert np.linalg.eigvalsh(convex).min() > -1e-9 * np.abs(convex).max()
     index = nlp.layout.unpack(np.arange(nlp.block.nx))
@@ -279,7 +280,7 @@ def test_the_rti_cost_hessian_is_the_costs_made_convex_piece_by_piece(models):
     expected[np.concatenate([index[k].ravel() for k in ("q", "v", "u")])] = 0.5  # not the contact forces
     assert np.allclose(damped - convex, np.diag(expected), rtol=0, atol=1e-12)
     # the fallback's stronger damping replaces the default on the same diagonal
-    stronger = np.array(ca.DM(mpc._CostCurvature(nlp, 0.5)(x, p, 5.0)))
+    stronger = np.array(ca.DM(mpc.CostCurvature(nlp, 0.5)(x, p, 5.0)))
     assert np.allclose(stronger - convex, np.diag(10 * expected), rtol=0, atol=1e-12)
 
 
@@ -294,7 +295,7 @@ def test_hpipms_stage_wise_step_is_the_full_qps(plan, models):
     replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti")
     q, v, aim, solved = _re_plan(plan, replanner, k=5)
     moved = np.clip(q + DQ, replanner.lower, replanner.upper)
-    numbers = replanner.numbers(moved, v + DV, aim)
+    numbers = replanner.problem.numbers(*replanner.inputs(moved, v + DV, aim))
     x, rti = solved.iterate["x"], replanner.rti
     grad, g, J = rti.qp_data(x, numbers["p"], solved.iterate["lam_g"])
     g = np.array(g).ravel()

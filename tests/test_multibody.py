@@ -10,6 +10,7 @@ import pytest
 
 import robot
 from ocp.humanoid import humanoid_task
+from ocp.inputs import Guess
 from ocp.problem import Problem
 from ocp.transcriptions.multibody import _from_params, _from_urdf, links_of
 
@@ -40,7 +41,7 @@ def test_the_initial_guess_is_a_congruent_chain(models, contacts):
     problem = Problem(task, model=models["closed_form"], transcription="multibody", contacts=contacts, compiled=False)
     nlp = problem.nlp(pseudo_static=False)
     p = nlp.form.spec.pack(nlp.form.parameter_values(task, problem.scheme.parameter_values(task)))
-    x0 = problem._guess(nlp, task, p, None)
+    x0 = problem.initial_point()
     node = nlp.readout(x0, p)["node"]
     for name in ("link_angles", "link_rates", "congruence"):
         assert np.abs(node[name]).max() < 1e-12, name
@@ -49,13 +50,13 @@ def test_the_initial_guess_is_a_congruent_chain(models, contacts):
 @pytest.mark.solve
 def test_multibody_and_midpoint_find_the_same_motion(models):
     task = humanoid_task("standing_to_supine").with_options(N=20)
-    mid = Problem(task, model=models["pinocchio"]).solve(fidelity=False)
+    mid = Problem(task, model=models["pinocchio"]).solve()
     problem = Problem(task, model=models["pinocchio"], transcription="multibody")
-    multi = problem.solve(fidelity=False)
+    multi = problem.solve()
     assert mid.success and multi.success, multi.summary()
     np.testing.assert_allclose(multi.q, mid.q, atol=0.02)
     np.testing.assert_allclose(multi.hinge, mid.hinge, atol=0.02 * 697.0)
     assert sum(multi.costs.values()) == pytest.approx(sum(mid.costs.values()), rel=0.01)
     # Started from the midpoint solution, the dynamic stage alone lands on the same optimum.
-    again = problem.solve(initial_guess=mid, pseudo_static=False, fidelity=False)
+    again = problem.solve(guess=Guess(mid), pseudo_static=False)
     assert again.success and sum(again.costs.values()) == pytest.approx(sum(mid.costs.values()), rel=0.01)

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from ocp.humanoid import TASK_NAMES, Weights, humanoid_task
+from ocp.inputs import Guess
 from ocp.problem import Problem
 from ocp.result import Result
-from ocp.solver import solve
+from ocp.strategies import solve
 
 SMALL_N = 30
 pytestmark = pytest.mark.solve  # nearly every test here runs Ipopt
@@ -55,7 +56,7 @@ def test_embedded_and_augmented_share_their_optimum(models, tasks, reference):
     optimum: the thesis's tasks have several); started at the augmented optimum, the embedded
     formulation stays there."""
     embedded = Problem(tasks[REFERENCE].with_options(N=SMALL_N), model=models["pinocchio"], contacts="embedded")
-    same_optimum(reference, embedded.solve(initial_guess=reference, pseudo_static=False))
+    same_optimum(reference, embedded.solve(guess=Guess(reference), pseudo_static=False))
 
 
 def test_backends_reach_the_same_optimum(models, tasks, reference):

@@ -209,7 +209,7 @@ def test_bad_actuation_in_the_task():
     with pytest.raises(ValueError, match="Task.actuated must be a sequence of joint names"):
         acrobot_task(actuated="elbow")
     with pytest.raises(ValueError, match=r"humanoid \(closed_form backend\) has no joint names"):
-        Problem(ocp.humanoid_task("supine_to_standing").with_options(actuated=("knee",)), backend="closed_form")
+        Problem(ocp.humanoid_task("supine_to_standing").with_options(actuated=("knee",)), robot.humanoid("closed_form"))
 
 
 def test_the_multibody_scheme_names_a_prismatic_joint():

@@ -7,11 +7,14 @@ import math
 import numpy as np
 import pytest
 
+import ocp
+import robot
 from ocp import problem as problem_module
-from ocp import studies
-from ocp.humanoid import Weights, humanoid_task
+from ocp.humanoid import Weights, humanoid_task, studies
+from ocp.inputs import Boundary, Guess, Values
 from ocp.parameters import ParameterSpec
 from ocp.problem import Problem
+from ocp.strategies.coarse import coarse_start
 from robot import postures
 from robot.contact import ContactModel
 
@@ -40,7 +43,7 @@ def test_parameters_are_declared_once_by_name():
 
 
 def test_the_humanoid_problem_declares_its_parameters(models, task):
-    nlp = Problem(task, model=models["pinocchio"]).nlp(pseudo_static=False)
+    nlp = Problem(task, models["pinocchio"]).nlp(pseudo_static=False)
     assert set(nlp.form.spec.names) == {
         "dt", "contact.F0", "contact.kappa", "contact.mu", "contact.xdot_ref", "L_u.weight", "L_qd.weight",
         "L_qdd.weight", "L_yH.weight", "foot.a01", "foot.a02", "foot.mu"}
@@ -48,20 +51,22 @@ def test_the_humanoid_problem_declares_its_parameters(models, task):
 
 @pytest.mark.solve
 def test_new_values_rebuild_nothing_and_equal_a_fresh_build(models, task):
-    problem = Problem(task, model=models["pinocchio"])
+    problem = Problem(task, models["pinocchio"])
     problem.solve()
-    built = dict(problem_module._CACHE)
-    solvers = {k: dict(v.solvers) for k, v in built.items()}
+    built = {static: problem.nlp(static) for static in (True, False)}
+    solvers = {static: dict(nlp.solvers) for static, nlp in built.items()}
     w = Weights(u=(0.2, 0.05, 0.05, 0.01, 0.01), qd=20.0, qdd=200.0, hand=300.0)
     kappa = ContactModel(kappa=3e4)
-    again = problem.solve(weights=w, contact=kappa, T=4.5)
+    again = problem.solve(Values(weights=w, contact=kappa, T=4.5))
     assert again.success, again.summary()
-    assert problem_module._CACHE == built and {k: v.solvers for k, v in built.items()} == solvers
+    assert all(problem.nlp(static) is nlp and nlp.solvers == solvers[static] for static, nlp in built.items())
     assert again.definition.contact == kappa and again.options["T"] == 4.5
     assert again.definition.weights["L_yH"] == 300.0
 
-    problem_module._CACHE.clear()  # a fresh build, from the task with these values as its own
-    fresh = Problem(task.with_options(weights=w, contact=kappa, T=4.5), model=models["pinocchio"]).solve()
+    problem_module.clear_cache()  # a fresh build, from the task with these values as its own
+    fresh_problem = Problem(task.with_options(weights=w, contact=kappa, T=4.5), models["pinocchio"])
+    assert not fresh_problem.is_built(False)
+    fresh = fresh_problem.solve()
     assert fresh.iterations == again.iterations
     np.testing.assert_allclose(fresh.q, again.q, atol=1e-10)
     assert fresh.costs == pytest.approx(again.costs, rel=1e-10)
@@ -69,20 +74,54 @@ def test_new_values_rebuild_nothing_and_equal_a_fresh_build(models, task):
 
 @pytest.mark.solve
 def test_a_solution_restarts_the_solve(models, task):
-    problem = Problem(task, model=models["pinocchio"])
+    problem = Problem(task, models["pinocchio"])
     first = problem.solve()
-    again = problem.solve(initial_guess=first, pseudo_static=False)
+    again = problem.solve(guess=Guess(first), pseudo_static=False)
     assert again.success and again.iterations < first.iterations / 2
-    with pytest.raises(ValueError, match="initial_guess has 20 intervals, the problem 10"):
-        Problem(task.with_options(N=10), model=models["pinocchio"]).solve(initial_guess=first)
+    with pytest.raises(ValueError, match="Guess.blocks has 20 intervals, the problem 10"):
+        Problem(task.with_options(N=10), models["pinocchio"]).solve(guess=Guess(first))
 
 
 def test_structure_changes_need_a_new_problem(models, task):
-    problem = Problem(task, model=models["pinocchio"])
-    with pytest.raises(ValueError, match="another structure"):
-        problem.solve(task=task.with_options(contacts=("hand",)))
+    problem = Problem(task, models["pinocchio"])
     with pytest.raises(ValueError, match="has no cost term"):
-        problem.solve(weights={"L_jerk": 1.0})
+        problem.solve(Values(weights={"L_jerk": 1.0}))
+    with pytest.raises(ValueError, match="change the structure of task"):
+        problem.task_with(Values(terms={"foot": {"joint": 2}}))  # the foot's joint is structural
+    with pytest.raises(ValueError, match="term 'foot' \\(FootConstraint\\) has no parameter \\['width'\\]"):
+        problem.task_with(Values(terms={"foot": {"width": 0.1}}))
+    with pytest.raises(ValueError, match="has no term 'toe'"):
+        problem.task_with(Values(terms={"toe": {"foot": None}}))
+
+
+def test_the_solve_inputs_check_themselves(models, task):
+    """Each input object names its bad field when made; a solve names a wrong kind of input."""
+    with pytest.raises(ValueError, match="Values.T must be"):
+        Values(T=-1.0)
+    with pytest.raises(ValueError, match="Values.clock must be two finite numbers"):
+        Values(clock=(0.0, float("nan")))
+    with pytest.raises(ValueError, match="Values.weights must be a mapping"):
+        Values(weights=3.0)
+    with pytest.raises(ValueError, match="Boundary.q_lower must not hold NaN"):
+        Boundary(q_lower=(0.0, float("nan")))
+    with pytest.raises(ValueError, match="Boundary.goal_node must be a node number >= 1"):
+        Boundary(goal_node=0)
+    with pytest.raises(ValueError, match="Guess.blocks must hold the joint angles 'q'"):
+        Guess(blocks={"v": np.zeros((3, 5))})
+    with pytest.raises(ValueError, match="Guess.iterate must hold x, lam_x and lam_g; it lacks lam_g"):
+        Guess(iterate={"x": [], "lam_x": []})
+    problem = Problem(task, models["pinocchio"])
+    with pytest.raises(ValueError, match="expected an ocp.Values \\(or None\\), got dict"):
+        problem.solve({"weights": {"L_u": 1.0}})
+    with pytest.raises(ValueError, match="model must be a robot.Model"):
+        Problem(task, "pinocchio")
+    # the boundary and values a solve would hand Ipopt, without solving
+    numbers = problem.numbers(Values(T=4.0), Boundary(q_upper=(10.0,) * 5))
+    assert set(numbers) == {"p", "lbx", "ubx", "lbg", "ubg"}
+    q_upper = problem.nlp(False).layout.unpack(numbers["ubx"])["q"]
+    assert np.all(q_upper[1:-1] == 10.0)  # the interior nodes take the new bounds, the ends stay fixed
+    np.testing.assert_array_equal(q_upper[-1], task.goal)
+    assert problem.initial_point().shape == (problem.nlp(True).layout.n_variables,)
 
 
 @pytest.mark.solve
@@ -100,45 +139,46 @@ def test_kappa_sweep_searches_its_postures_with_the_swept_kappa(models, task):
 
 @pytest.mark.solve
 def test_a_coarse_start_solves_the_task(models):
-    """solve(coarse=M): the task on M intervals first (PS+D), sampled onto N to start D there;
-    its phases lead the Result's, and it ends within 1 % of the plain PS+D solve's cost (0.2 % here:
-    a neighbouring optimum)."""
+    """coarse_start(problem, M): the task on M intervals first (PS+D), sampled onto N to start D
+    there; its phases lead the Result's, and it ends within 1 % of the plain PS+D solve's cost
+    (0.2 % here: a neighbouring optimum)."""
     task = humanoid_task("standing_to_supine").with_options(N=40)
-    problem = Problem(task, model=models["pinocchio"])
-    plain = problem.solve(fidelity=False)
-    started = problem.solve(coarse=10, fidelity=False)
+    problem = Problem(task, models["pinocchio"])
+    plain = problem.solve()
+    started = coarse_start(problem, 10)
     assert started.success, started.summary()
     assert [p.name for p in started.phases] == ["coarse_pseudo_static", "coarse_dynamic", "dynamic"]
     assert started.options["coarse"] == 10 and started.q.shape == plain.q.shape
     assert sum(started.costs.values()) == pytest.approx(sum(plain.costs.values()), rel=1e-2)
     for bad in (0, 40, 2.5, True):
         with pytest.raises(ValueError, match="coarse must be a number of intervals between 1 and N - 1 = 39"):
-            problem.solve(coarse=bad)
-    with pytest.raises(ValueError, match="coarse starts from the linear guess.*none of initial_guess$"):
-        problem.solve(coarse=10, initial_guess=plain)
-    with pytest.raises(ValueError, match="none of start_velocity, warm_start$"):
-        problem.solve(coarse=10, start_velocity=np.zeros(5), warm_start=True)
+            coarse_start(problem, bad)
+    with pytest.raises(ValueError, match="a coarse start takes ends at rest: it does not take start_velocity$"):
+        coarse_start(problem, 10, boundary=Boundary(start_velocity=np.zeros(5)))
+    with pytest.raises(ValueError, match="coarse .* takes neither refine nor warm_start"):
+        ocp.solve(task, model=models["pinocchio"], coarse=10, warm_start=True)
 
 
 @pytest.mark.solve
 def test_long_grids_start_from_a_coarse_solve_by_default(models, monkeypatch):
-    """coarse="auto": above COARSE_ABOVE intervals (lowered here to keep the test short) a
-    plain solve starts from N // 10 intervals; one given a start of its own, or coarse=None, does not."""
-    import ocp.problem
+    """ocp.solve(coarse="auto"): above LONG_GRID intervals (lowered here to keep the test short)
+    a solve starts from N // 10 intervals; coarse=None does not."""
+    from ocp.strategies import coarse
 
-    monkeypatch.setattr(ocp.problem, "COARSE_ABOVE", 99)
-    problem = Problem(humanoid_task("standing_to_supine").with_options(N=100), model=models["pinocchio"])
-    started = problem.solve(fidelity=False)
+    monkeypatch.setattr(coarse, "LONG_GRID", 99)
+    task = humanoid_task("standing_to_supine").with_options(N=100)
+    started = ocp.solve(task, model=models["pinocchio"], fidelity=False)
     assert started.success, started.summary()
     assert started.options["coarse"] == 10
     assert [p.name for p in started.phases] == ["coarse_pseudo_static", "coarse_dynamic", "dynamic"]
     # the long grid's full dynamics start from the coarse motion, with the contact law's forces
     assert started.options["from_coarse"] == ["q", "v", "u"]
-    for plain in (problem.solve(fidelity=False, initial_guess=started), problem.solve(fidelity=False, coarse=None)):
-        assert "coarse" not in plain.options and not any(p.name.startswith("coarse_") for p in plain.phases)
-    monkeypatch.setattr(ocp.problem, "COARSE_ABOVE", 100)
-    assert "coarse" not in problem.solve(fidelity=False).options
-    assert problem.solve(fidelity=False, coarse=10).options["from_coarse"] == ["q", "v", "u", "forces"]
+    plain = ocp.solve(task, model=models["pinocchio"], fidelity=False, coarse=None)
+    assert "coarse" not in plain.options and not any(p.name.startswith("coarse_") for p in plain.phases)
+    monkeypatch.setattr(coarse, "LONG_GRID", 100)
+    assert "coarse" not in ocp.solve(task, model=models["pinocchio"], fidelity=False).options
+    problem = Problem(task, models["pinocchio"])
+    assert coarse_start(problem, 10).options["from_coarse"] == ["q", "v", "u", "forces"]
 
 
 @pytest.mark.solve
@@ -147,11 +187,11 @@ def test_a_long_phase_shows_its_progress_on_stderr_without_verbose(models, monke
     its end (both made 0 here, and a structure no other test builds: its NLP keeps the callback)."""
     from ocp import progress
 
-    assert Problem(humanoid_task("standing_to_supine"), model=models["pinocchio"]).nlp(False).progress is None
+    assert Problem(humanoid_task("standing_to_supine"), models["pinocchio"]).nlp(False).progress is None
     monkeypatch.setattr(progress, "VARIABLES", 0)
     monkeypatch.setattr(progress, "EVERY", 0.0)
     task = humanoid_task("standing_to_supine").with_options(N=13)
-    result = Problem(task, model=models["pinocchio"]).solve(fidelity=False)
+    result = Problem(task, models["pinocchio"]).solve()
     assert result.success, result.summary()
     lines = capsys.readouterr().err.splitlines()
     for phase in result.phases:
@@ -165,9 +205,10 @@ def test_the_lagrange_backend_is_refused_on_long_grids(tmp_path):
     """Measured not to converge at N = 2000 (README, "N = 2000"): refused when built, by name."""
     from ocp.cli import BAD_INPUT, main
 
+    lagrange = robot.humanoid("lagrange")
     with pytest.raises(ValueError, match="the lagrange backend takes at most 1000 intervals, not 2000: at N = 2000"):
-        Problem(humanoid_task("supine_to_standing").with_options(N=2000), backend="lagrange")
+        Problem(humanoid_task("supine_to_standing").with_options(N=2000), lagrange)
     out = tmp_path / "out"
     assert main(["solve", "supine_to_standing", "--N", "2000", "--backend", "lagrange", "--out", str(out)]) == BAD_INPUT
     assert not out.exists()
-    assert Problem(humanoid_task("supine_to_standing").with_options(N=1000), backend="lagrange").task.N == 1000
+    assert Problem(humanoid_task("supine_to_standing").with_options(N=1000), lagrange).task.N == 1000

@@ -66,8 +66,7 @@ def test_the_committed_results_are_what_the_readmes_commands_write_now(tmp_path,
     from ocp.result import Result
 
     assert main(["solve", "supine_to_standing", "--out", str(tmp_path / "o"), "--no-figures", "--quiet"]) == 0
-    mpc_plan = Problem(humanoid_task("supine_to_standing").with_options(N=200), model=models["pinocchio"]).solve(
-        fidelity=False)
+    mpc_plan = Problem(humanoid_task("supine_to_standing").with_options(N=200), models["pinocchio"]).solve()
     for committed, now in ((Result.load(DOCS / "supine_to_standing"), Result.load(tmp_path / "o")),
                            (Result.load(DOCS / "supine_to_standing_mpc" / "plan"), mpc_plan)):
         assert (committed.backend, committed.options) == (now.backend, now.options)

@@ -7,7 +7,7 @@ import pytest
 
 from ocp.humanoid import humanoid_task
 from ocp.problem import Problem
-from ocp.refine import split
+from ocp.strategies.refine import refine, split
 
 
 def test_split_cuts_only_the_intervals_above_the_tolerance():
@@ -30,9 +30,8 @@ def test_a_bad_grid_is_refused():
 @pytest.mark.solve
 def test_an_explicit_uniform_grid_gives_the_uniform_solution(models):
     task = humanoid_task("standing_to_supine").with_options(N=20)
-    uniform = Problem(task, model=models["pinocchio"]).solve(fidelity=False)
-    explicit = Problem(task.with_options(grid=tuple(np.linspace(0, 1, 21))), model=models["pinocchio"]).solve(
-        fidelity=False)
+    uniform = Problem(task, model=models["pinocchio"]).solve()
+    explicit = Problem(task.with_options(grid=tuple(np.linspace(0, 1, 21))), models["pinocchio"]).solve()
     assert uniform.success and explicit.success
     np.testing.assert_allclose(explicit.q, uniform.q, atol=1e-7)
     assert explicit.costs == pytest.approx(uniform.costs, rel=1e-7)
@@ -41,7 +40,7 @@ def test_an_explicit_uniform_grid_gives_the_uniform_solution(models):
 @pytest.mark.solve
 def test_refinement_reaches_its_tolerance_and_reports_each_round(models):
     task = humanoid_task("standing_to_supine").with_options(N=40)
-    result = Problem(task, model=models["pinocchio"]).solve(refine=5e-3)
+    result = refine(Problem(task, models["pinocchio"]), 5e-3)
     report = result.validation["refinement"]
     assert report["reached"] and result.success, result.summary()
     assert report["rounds"][0]["max_angle_error"] > 5e-3 >= report["rounds"][-1]["max_angle_error"]
@@ -54,7 +53,7 @@ def test_refinement_reaches_its_tolerance_and_reports_each_round(models):
 @pytest.mark.solve
 def test_refinement_says_when_it_stops_short(models):
     task = humanoid_task("standing_to_supine").with_options(N=40)
-    result = Problem(task, model=models["pinocchio"]).solve(refine=1e-4, max_intervals=60)
+    result = refine(Problem(task, models["pinocchio"]), 1e-4, max_intervals=60)
     report = result.validation["refinement"]
     assert not report["reached"] and "more than max_intervals = 60" in report["reason"]
     assert not result.success and "refinement to 0.1 mrad stopped" in result.summary()

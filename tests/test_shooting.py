@@ -10,6 +10,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
+import robot
+from ocp import fidelity
 from ocp.humanoid import humanoid_task
 from ocp.problem import Problem
 from ocp.transcriptions import MultipleShooting, transcription
@@ -17,7 +19,7 @@ from ocp.transcriptions import MultipleShooting, transcription
 
 def test_substeps_settle_from_the_longest_interval():
     task = humanoid_task("supine_to_standing")  # 100 intervals of 50 ms
-    assert Problem(task, transcription="multiple_shooting").scheme.substeps == 63  # 50 / 0.8 ms, rounded up
+    assert Problem(task, robot.humanoid(), transcription="multiple_shooting").scheme.substeps == 63  # 50 / 0.8 ms, rounded up
     uneven = task.with_options(N=3, grid=(0.0, 0.1, 0.5, 1.0))  # the longest interval is 2.5 s
     assert MultipleShooting(max_step=0.01).for_task(uneven).substeps == 250
     assert MultipleShooting(substeps=7).for_task(uneven).substeps == 7  # given ones are kept
@@ -100,11 +102,11 @@ def test_its_plans_are_what_the_dynamics_produce(pendulum):
     each interval, which is never below the midpoint rule's |dv / dt|^2 of the interval's mean
     acceleration (Jensen), and here it is well above it (0.46 against 0.17)."""
     model, task = pendulum
-    shooting = Problem(task, model=model, transcription="multiple_shooting").solve(pseudo_static=False)
-    midpoint = Problem(task, model=model).solve(pseudo_static=False)
+    shooting = Problem(task, model, transcription="multiple_shooting").solve(pseudo_static=False)
+    midpoint = Problem(task, model).solve(pseudo_static=False)
     assert shooting.success and midpoint.success
-    assert shooting.validation["fidelity"]["max_angle_error"] < 1e-6
-    assert midpoint.validation["fidelity"]["max_angle_error"] > 1e-3
+    assert fidelity.check(shooting, model)["max_angle_error"] < 1e-6
+    assert fidelity.check(midpoint, model)["max_angle_error"] > 1e-3
     for term in ("L_u", "L_qd"):
         assert shooting.costs[term] == pytest.approx(midpoint.costs[term], rel=0.03)
     assert shooting.costs["L_qdd"] > midpoint.costs["L_qdd"]
@@ -124,7 +126,8 @@ def test_path_constraints_can_hold_at_every_substep():
     """With ``path_at_substeps`` the foot constraint (5 rows) holds at the start of each of the
     2 inner sub-steps too: 10 more rows per interval, at the integrator's own states."""
     task = humanoid_task("standing_to_supine").with_options(N=4)
-    nlps = [Problem(task, transcription=MultipleShooting(substeps=3, path_at_substeps=flag), compiled=False).nlp(False)
+    nlps = [Problem(task, robot.humanoid(), transcription=MultipleShooting(substeps=3, path_at_substeps=flag),
+                    compiled=False).nlp(False)
             for flag in (False, True)]
     rows = [next(s for s in nlp.stages if s.name == "interval").outputs for nlp in nlps]
     assert "foot@substeps" not in rows[0] and rows[1]["foot@substeps"].numel() == 2 * rows[1]["foot"].numel() == 10

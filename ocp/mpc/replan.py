@@ -88,8 +88,8 @@ def shift(nlp, iterate: dict) -> dict:
     return {"x": blocks(iterate["x"]), "lam_x": blocks(iterate["lam_x"]), "lam_g": np.concatenate(parts)}
 
 
-def _along(plan: Result, k: int, n: int) -> dict:
-    """The plan's blocks over its intervals k ... k + n (nodes k ... k + n), held at its end."""
+def window(plan: Result, k: int, n: int) -> dict:
+    """A guess for the re-plan at period k: the plan's blocks over its intervals k ... k + n (nodes k ... k + n), held at its end."""
     N = plan.q.shape[0] - 1
     nodes = np.minimum(np.arange(k, k + n + 1), N)
     steps = np.minimum(np.arange(k, k + n), N - 1)
@@ -253,7 +253,7 @@ class Replanner:
 
     def _solve(self, q, v, aim, k) -> Result:
         if self.previous is None:
-            guess, iterate = _along(self.plan, k, self.horizon), None
+            guess, iterate = window(self.plan, k, self.horizon), None
             guess["q"][0], guess["v"][0] = q, v
         else:
             guess, iterate = None, shift(self.problem.nlp(False), self.previous)
@@ -354,4 +354,4 @@ def summary(result: Result) -> str:
     return text
 
 
-__all__ = ["FALLBACKS", "MODES", "OpenLoop", "Replanner", "closed_loop", "shift", "summary"]
+__all__ = ["FALLBACKS", "MODES", "OpenLoop", "Replanner", "closed_loop", "shift", "summary", "window"]

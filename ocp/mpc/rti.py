@@ -50,7 +50,7 @@ def rti_qpsol(qpsol: str | None, hessian: str, damping: float) -> str:
     return qpsol
 
 
-class _CostCurvature:
+class CostCurvature:
     """The RTI's "cost" Hessian: each piece's cost Hessian (a stage's, in its own few variables)
     projected onto the positive semi-definite matrices, summed into the NLP's, plus ``damping``
     on the diagonal of the states and torques.
@@ -148,7 +148,7 @@ class RealTimeIteration:
         The ``ca.conic`` plugin (None: ``QPSOL[hessian]``) and its options.
     hessian
         "cost": the cost's Hessian, stage piece by stage piece projected onto the positive
-        semi-definite matrices (:class:`_CostCurvature`), plus ``damping`` on the diagonal of
+        semi-definite matrices (:class:`CostCurvature`), plus ``damping`` on the diagonal of
         the states and torques (the contact variables carry no cost and are fixed by the contact
         law's rows), so a convex QP solver takes it. "exact": the Lagrangian's, indefinite (its
         reduced Hessian on the constraints' null space is positive at the re-plans measured),
@@ -173,7 +173,7 @@ class RealTimeIteration:
             hess = hess + ca.triu(hess, False).T  # the full symmetric Hessian of the upper triangle
             sparsity, outputs = hess.sparsity(), [hess, grad, g, jac]
         else:
-            self.curvature = _CostCurvature(nlp, damping)
+            self.curvature = CostCurvature(nlp, damping)
             sparsity, outputs = self.curvature.sparsity, [grad, g, jac]
         self.qp_data = ca.Function("rti_qp_data", [x, p, lam_g], outputs, ["x", "p", "lam_g"],
                                    ["H", "grad", "g", "J"][4 - len(outputs):])

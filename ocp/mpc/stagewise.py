@@ -15,7 +15,7 @@ W_k = (Y_k, Z_k)), are rewritten in Y_k with the same map; the nodes' pieces and
 stay on x_k. On the QP's feasible set nothing changes: the same step. The start x_0 is fixed,
 so it is folded into the first stage rather than given to HPIPM as a box of zero width.
 
-Only for the cost Hessian (:class:`ocp.mpc._CostCurvature`): its pieces are positive, which the
+Only for the cost Hessian (:class:`ocp.mpc.rti.CostCurvature`): its pieces are positive, which the
 Riccati recursion needs. The multipliers of the rows kept and of the bounds are HPIPM's; those
 of the eliminated rows (and of the fixed start) follow from stationarity in Z_k, interval by
 interval backwards, so the step comes with a full primal-dual point.
@@ -56,7 +56,7 @@ class StageQP:
         A built :class:`ocp.problem.NLP` of the midpoint rule: stages "interval" and "node",
         no rows on the nodes, no budget rows, the same equality rows on every interval.
     curvature
-        The :class:`ocp.mpc._CostCurvature` of ``nlp``.
+        The :class:`ocp.mpc.rti.CostCurvature` of ``nlp``.
     jac
         Sparsity of the constraint Jacobian.
     options

@@ -21,7 +21,7 @@ from datetime import date
 from pathlib import Path
 
 import robot
-from ocp import studies
+from ocp.humanoid import studies
 from ocp.humanoid import TASK_NAMES, humanoid_task
 
 sys.path.insert(0, os.path.dirname(__file__))

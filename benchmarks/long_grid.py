@@ -3,8 +3,9 @@
 Per backend, supine to standing at N (default 2000), PS+D on N // 10 intervals first, then the
 full dynamics on N started from it in one of two ways:
 
-- ``law`` (the default path, ``Problem(task).solve()``): the coarse motion and torques, the
-  contact forces from the contact law along that motion (``ocp.problem.FROM_COARSE``);
+- ``law`` (the default path, ``ocp.solve(task)``: ``ocp.strategies.coarse_start``): the coarse
+  motion and torques, the contact forces from the contact law along that motion
+  (``ocp.strategies.coarse.FROM_COARSE``);
 - ``interpolated``: every block of the coarse solution interpolated, its forces included (the
   start before; and what N <= 1000 still uses).
 
@@ -28,8 +29,10 @@ from datetime import date
 import robot
 from ocp import problem as problem_module
 from ocp.humanoid import humanoid_task
+from ocp.inputs import Guess
 from ocp.problem import Problem
-from ocp.refine import resampled
+from ocp.strategies.coarse import coarse_start
+from ocp.strategies.refine import resampled
 
 sys.path.insert(0, os.path.dirname(__file__))
 from sections import machine, write_section  # noqa: E402
@@ -39,15 +42,13 @@ def solve(backend: str, start: str, N: int, max_iter: int):
     """(the Result, its wall time in s) of one start on one backend."""
     task = humanoid_task("supine_to_standing").with_options(N=N)
     model = robot.humanoid(backend)
-    problem = Problem(task, model=model, ipopt={"max_iter": max_iter})
+    problem = Problem(task, model, ipopt={"max_iter": max_iter})
     t0 = time.perf_counter()
     if start == "law":
-        result = problem.solve(fidelity=False)
+        result = coarse_start(problem, N // 10)
     else:
-        coarse = Problem(task.with_options(N=N // 10), model=model, ipopt={"max_iter": max_iter})
-        first = coarse.solve(fidelity=False, coarse=None)
-        result = problem.solve(initial_guess=resampled(first, task).blocks(), pseudo_static=False, fidelity=False,
-                               coarse=None)
+        first = problem.for_task(task.with_options(N=N // 10)).solve()
+        result = problem.solve(guess=Guess(resampled(first, task)), pseudo_static=False)
         result.phases[:0] = [replace(ph, name=f"coarse_{ph.name}") for ph in first.phases]
     return result, time.perf_counter() - t0
 

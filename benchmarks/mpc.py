@@ -32,8 +32,8 @@ import robot
 from ocp import mpc
 from ocp.humanoid import humanoid_task
 from ocp.problem import Problem
-from ocp.simulate import parse_push
-from ocp.stagewise import SOLVER_OPTIONS
+from ocp.fidelity.simulate import parse_push
+from ocp.mpc.stagewise import SOLVER_OPTIONS
 
 sys.path.insert(0, os.path.dirname(__file__))
 from sections import machine, write_section  # noqa: E402
@@ -70,7 +70,7 @@ def main() -> int:
                 for hm in (args.hpipm_modes.split(",") if qp == "hpipm" else [None])]
 
     model = robot.humanoid("pinocchio")
-    plan = Problem(humanoid_task("supine_to_standing").with_options(N=args.N), model=model).solve(fidelity=False)
+    plan = Problem(humanoid_task("supine_to_standing").with_options(N=args.N), model).solve()
     if not plan.success:
         print(f"the plan failed: {plan.failure}", file=sys.stderr)
         return 1

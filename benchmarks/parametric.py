@@ -22,6 +22,7 @@ import numpy as np
 import robot
 from ocp import problem as problem_module
 from ocp.humanoid import TASK_NAMES, humanoid_task
+from ocp.inputs import Values
 from ocp.problem import Problem
 
 sys.path.insert(0, __import__("os").path.dirname(__file__))
@@ -48,12 +49,12 @@ def main() -> int:
     model = robot.humanoid("pinocchio")
     task = humanoid_task(args.task).with_options(N=args.N)
     weights = settings(task, args.settings, np.random.default_rng(args.seed))
-    problem_module._CACHE.clear()
-    problem = Problem(task, model=model)
+    problem_module.clear_cache()
+    problem = Problem(task, model)
     rows = []
     for k, w in enumerate(weights):
         t0 = time.perf_counter()
-        result = problem.solve(weights=w, fidelity=False)  # the re-integration is timed on its own below
+        result = problem.solve(Values(weights=w))  # the re-integration is timed on its own below
         total = time.perf_counter() - t0
         ipopt = sum(p.wall_time for p in result.phases)
         rows.append((k, result, total, ipopt))
@@ -62,8 +63,8 @@ def main() -> int:
 
     same = []
     for k, result, _, _ in rows:  # fresh builds, each from its own task
-        problem_module._CACHE.clear()
-        fresh = Problem(task.with_options(weights=weights[k]), model=model).solve(fidelity=False)
+        problem_module.clear_cache()
+        fresh = Problem(task.with_options(weights=weights[k]), model).solve()
         same.append(fresh.iterations == result.iterations and np.allclose(fresh.q, result.q, atol=1e-9))
         print(f"fresh build {k + 1}: {'equal' if same[-1] else 'DIFFERENT'}", flush=True)
 

@@ -18,8 +18,10 @@ import time
 from datetime import date
 
 import robot
+from ocp import fidelity
 from ocp.humanoid import TASK_NAMES, humanoid_task
 from ocp.problem import Problem
+from ocp.strategies.refine import refine
 from ocp.transcriptions import TRANSCRIPTIONS
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -47,20 +49,21 @@ def main() -> int:
     lines = []
     for name in TASK_NAMES:
         for scheme in args.schemes:
-            problem = Problem(tasks[name], model=model, transcription=scheme)
+            problem = Problem(tasks[name], model, transcription=scheme)
             times = []
             for _ in range(args.repeats):
                 result = problem.solve()
+                result.validation["fidelity"] = fidelity.check(result, model)
                 times.append(result.solve_time)
             lines.append(row(scheme, result, statistics.median(times), problem.layout().n_variables))
             print(lines[-1], flush=True)
-        problem = Problem(tasks[name], model=model)
+        problem = Problem(tasks[name], model)
         t0 = time.perf_counter()
-        refined = problem.solve(refine=args.tol)
+        refined = refine(problem, args.tol)
         wall = time.perf_counter() - t0
         rounds = refined.validation["refinement"]["rounds"]
         lines.append(row(f"midpoint refined to {1000 * args.tol:g} mrad ({len(rounds) - 1} rounds, {wall:.1f} s "
-                         "in all)", refined, refined.solve_time, Problem(refined.definition, model=model).layout().n_variables))
+                         "in all)", refined, refined.solve_time, Problem(refined.definition, model).layout().n_variables))
         print(lines[-1], flush=True)
     text = "\n".join([
         "## Schemes and fidelity: do the plans follow the dynamics?",

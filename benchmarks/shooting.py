@@ -34,9 +34,11 @@ import casadi as ca
 import numpy as np
 
 import robot
+from ocp import fidelity
 from ocp.formulation import contact_points
 from ocp.humanoid import TASK_NAMES, humanoid_task
 from ocp.problem import Problem
+from ocp.strategies.refine import refine
 
 sys.path.insert(0, os.path.dirname(__file__))
 from sections import BENCHMARKS, machine, write_section  # noqa: E402
@@ -80,24 +82,26 @@ def main() -> int:
     lines = []
     for name in args.tasks:
         task = humanoid_task(name).with_options(N=args.N)
-        midpoint = Problem(task, model=model)
+        midpoint = Problem(task, model)
         times = []
         for _ in range(args.repeats):
             reference = midpoint.solve()
+            reference.validation["fidelity"] = fidelity.check(reference, model)
             times.append(reference.solve_time)
         t_mid = statistics.median(times)
         lam = stiffest(model, reference)
         h = task.T / task.N
         t0 = time.perf_counter()
-        refined = midpoint.solve(refine=args.tol)
+        refined = refine(midpoint, args.tol)
         t_refined = time.perf_counter() - t0
 
-        shooting = Problem(task, model=model, transcription="multiple_shooting")
+        shooting = Problem(task, model, transcription="multiple_shooting")
         n = shooting.scheme.substeps
         times, builds = [], []
         for _ in range(args.ms_repeats):
             t0 = time.perf_counter()
             ms = shooting.solve()
+            ms.validation["fidelity"] = fidelity.check(ms, model)
             builds.append(time.perf_counter() - t0 - ms.solve_time)
             times.append(ms.solve_time)
         t_ms = statistics.median(times)

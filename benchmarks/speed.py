@@ -68,14 +68,16 @@ def naive(nlp):
 def one(task_name: str, impl: str, N: int, max_wall: float | None, start: str = "plain") -> dict:
     """Build and solve once in this process; what it took.
 
-    ``start``: "plain" is PS+D from the linear guess (``coarse=None``, even at N = 2000), "auto" the
-    default path (``coarse="auto"``), "coarse" the full dynamics on N // 4 intervals, then on N.
+    ``start``: "plain" is PS+D from the linear guess (``Problem.solve``, even at N = 2000), "auto" the
+    default path (``ocp.solve``'s: a coarse start on N // 10 intervals above 1000), "coarse" the full
+    dynamics on N // 4 intervals, then on N (``ocp.strategies.coarse_start``).
     Ipopt's journal (level 7, a temporary file) gives each phase's count of MUMPS factorisations,
     the size of the factor and the search direction's time.
     """
     import robot
     from ocp.humanoid import humanoid_task
     from ocp.problem import Problem
+    from ocp.strategies.coarse import auto_intervals, coarse_start
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
@@ -84,14 +86,14 @@ def one(task_name: str, impl: str, N: int, max_wall: float | None, start: str = 
                  "print_timing_statistics": "yes"}
         if max_wall:
             ipopt["max_wall_time"] = float(max_wall)
-        problem = Problem(humanoid_task(task_name).with_options(N=N), model=robot.humanoid("pinocchio"),
+        problem = Problem(humanoid_task(task_name).with_options(N=N), robot.humanoid("pinocchio"),
                           compiled=(impl == "ours"), ipopt=ipopt)
         if impl == "naive":
             for static in (True, False):
                 naive(problem.nlp(static))
-        options = {"plain": {"coarse": None}, "auto": {"coarse": "auto"},
-                   "coarse": {"coarse": N // 4, "pseudo_static": False}}[start]
-        result = problem.solve(fidelity=False, **options)
+        intervals = auto_intervals(problem) if start == "auto" else N // 4 if start == "coarse" else None
+        result = (coarse_start(problem, intervals, pseudo_static=start != "coarse") if intervals
+                  else problem.solve())
         with open(journal) as text:  # one chunk per Ipopt run, each ending with its EXIT line
             runs = text.read().split("EXIT:")[:-1]
     if len(runs) != len(result.phases):

@@ -196,14 +196,14 @@ class Formulation:
 
     def interval(self, q, v, a, u, variables: dict, s) -> dict:
         """At a point with inputs: the dynamics residual, contact constraints, costs and
-        constraints of the task's input terms, and what the Result reports (forces, reaction).
+        constraints of the task's input terms, and what the Result reports (forces, base reaction).
 
         With ``a`` None (an explicit scheme) the accelerations are those of the forward dynamics
         and there is no residual.
 
         Returns a dict with ``dynamics`` (nq residual, or empty), ``a`` (nq), ``constraints``
         [(name, g, lower, upper)], ``costs`` {name: integrand}, ``modelled`` and ``forces``
-        (2 x n_forces), ``reaction`` (2).
+        (2 x n_forces), ``base_reaction`` (2).
         """
         model, pts = self.model, self.points
         c = self.contact_model
@@ -233,4 +233,4 @@ class Formulation:
                 constraints.append((t.name, g, *t.bounds(g.numel())))
         costs = {t.name: t.integrand(at, self.term_parameters(t)) for t in self.task.costs if t.needs_inputs}
         return {"dynamics": dynamics, "constraints": constraints, "costs": costs, "modelled": modelled,
-                "forces": forces, "reaction": at.base_reaction, "a": a}
+                "forces": forces, "base_reaction": at.base_reaction, "a": a}

@@ -29,7 +29,7 @@ from ocp.codegen import compile_functions
 from ocp.contacts import formulation as contact_formulation
 from ocp.formulation import Formulation, check_policy, check_task, joint_bounds, limit_bounds
 from ocp.inputs import Boundary, Guess, Values
-from ocp.result import Phase, Result, versions
+from ocp.result import CONSTRAINT, Phase, Result, versions
 from ocp.tasks import Task
 from ocp.transcriptions import scheme_key, scheme_options
 from ocp.transcriptions import transcription as make_transcription
@@ -516,14 +516,19 @@ def _result(model, task: Task, nlp: NLP, x, p, g, lbx, ubx, phases, options) -> 
     validation["ok"] = not notes
     validation["notes"] = notes
 
-    foot_values = next((interval[t.name] for t in task.constraints if t.report == "min_foot_margin"), np.zeros((N, 0)))
+    # what each reporting constraint term's rows are, on its stage's grid (the humanoid's foot margins)
+    constraints = {t.name: (interval if t.needs_inputs else node)[t.name] for t in task.constraints
+                   if t.report and t.name in (interval if t.needs_inputs else node)}
     grids = {b.name: b.grid for b in lay.blocks}
-    grids.update({"forces": "intervals", "hinge": "intervals", "foot_margins": "intervals", "points": "nodes"})
+    grids.update({"forces": "intervals", "base_reaction": "intervals", "points": "nodes"})
+    grids.update({CONSTRAINT + t.name: "intervals" if t.needs_inputs else "nodes" for t in task.constraints
+                  if t.name in constraints})
     return Result(
         task=task.name, backend=model.backend, options=options, point_names=tuple(model.point_names),
         active=tuple(task.contacts), t=task.T * task.nodes, q=blocks["q"], v=blocks["v"], u=blocks["u"],
-        forces=per_point, hinge=interval["reaction"], foot_margins=foot_values, points=points, costs=costs,
+        forces=per_point, base_reaction=interval["base_reaction"], points=points, costs=costs, constraints=constraints,
         phases=phases, validation=validation, definition=task,
         model={"name": model.name, "backend": model.backend, "nq": model.nq, "urdf": model.urdf},
-        versions=versions(), grids={k: v for k, v in grids.items() if k in ("q", "v", "u", *Result.ARRAYS)},
+        versions=versions(),
+        grids={k: v for k, v in grids.items() if k in ("q", "v", "u", *Result.ARRAYS) or k.startswith(CONSTRAINT)},
     )

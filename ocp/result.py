@@ -11,7 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-SCHEMA = 2  # version of result.json; 1 had no "schema" key (and no definition, model, grids)
+#: Version of result.json; 1 had no "schema" key (and no definition, model, grids), 2 named two arrays
+#: after the humanoid: "hinge" (now base_reaction) and "foot_margins" (now constraints["foot"]).
+SCHEMA = 3
+CONSTRAINT = "constraint:"  # prefix of a constraint term's array in result.npz and in grids
 
 
 @dataclass
@@ -55,12 +58,12 @@ class Result:
     - ``u`` (N, nq): torques on each interval, N m;
     - ``forces`` (N, P, 2): contact force [tangential, normal] on every point on each interval,
       N (zero for points without contact);
-    - ``hinge`` (N, 2): ground reaction on the fixed base (the humanoid's feet, through the
-      ankle hinge), N;
-    - ``foot_margins`` (N, 5): the foot constraints as values that must be >= 0 (normal force,
-      two friction-cone sides, toe and heel centre-of-pressure limits), N and N m; (N, 0)
-      without feet;
-    - ``points`` (N+1, 2, P): positions of the points, m.
+    - ``base_reaction`` (N, 2): the ground's force [tangential, normal] on the fixed base (the
+      humanoid's feet, through its ankle), from the whole body's balance, N;
+    - ``points`` (N+1, 2, P): positions of the points, m;
+    - ``constraints``: {term name: values}, each path-constraint term that reports (its
+      ``report``, e.g. the humanoid's ``foot``: (N, 5), the margins that must be >= 0), on the
+      term's grid.
 
     ``grids`` names the time grid of each array (``times(name)`` gives its times and
     ``sample(t)`` the values at any time, by the transcription's own interpolation);
@@ -69,7 +72,7 @@ class Result:
     ``options`` the formulation and solver options, ``versions`` the packages.
     """
 
-    ARRAYS = ("t", "q", "v", "u", "forces", "hinge", "foot_margins", "points")
+    ARRAYS = ("t", "q", "v", "u", "forces", "base_reaction", "points")
 
     task: str
     backend: str
@@ -81,8 +84,7 @@ class Result:
     v: np.ndarray
     u: np.ndarray
     forces: np.ndarray
-    hinge: np.ndarray
-    foot_margins: np.ndarray
+    base_reaction: np.ndarray
     points: np.ndarray
     costs: dict
     phases: list[Phase]
@@ -91,6 +93,7 @@ class Result:
     model: dict = field(default_factory=dict)
     versions: dict = field(default_factory=dict)
     grids: dict = field(default_factory=dict)
+    constraints: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -126,6 +129,12 @@ class Result:
         return transcription(self.options.get("transcription", "midpoint"),
                              **self.options.get("transcription_options", {}))
 
+    def array(self, name: str) -> np.ndarray:
+        """An array by name: one of :attr:`ARRAYS`, or ``"constraint:<term>"``."""
+        if name.startswith(CONSTRAINT):
+            return self.constraints[name[len(CONSTRAINT):]]
+        return getattr(self, name)
+
     def _grid(self, name: str) -> str:
         default = "nodes" if name in ("t", "q", "v", "points") else "intervals"  # schema 1: midpoint
         return self.grids.get(name, default)
@@ -137,7 +146,7 @@ class Result:
     def sample(self, t, names=("q", "v", "u", "forces", "points")) -> dict[str, np.ndarray]:
         """The arrays ``names`` at times ``t`` (s), by the transcription's interpolation."""
         wanted = list(dict.fromkeys([*names, "q", "v"]))  # a scheme's interpolation of q may need v
-        values = {k: getattr(self, k) for k in wanted}
+        values = {k: self.array(k) for k in wanted}
         out = self.transcription.sample(values, {k: self._grid(k) for k in wanted}, self.t, t)
         return {k: out[k] for k in names}
 
@@ -152,11 +161,14 @@ class Result:
         shares = ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in self.costs.items()) if total else ""
         v = self.validation
         nan = float("nan")
+        terms = self.definition.constraints if self.definition is not None else ()
+        reports = "".join(f"{t.report.removeprefix('min_').replace('_', ' ')} {_num(v.get(t.report), nan):.3g}, "
+                          for t in terms if t.report)  # what each constraint term reports, e.g. "foot margin"
         text = (
             f"{self.task} [{self.backend}, {self.options.get('contacts')}, {self.options.get('inactive')}, "
             f"{'PS+D' if self.options.get('pseudo_static') else 'D'}]: "
             f"{'success' if self.success else 'FAILED'}; {phases}; cost {total:.4g} ({shares}); "
-            f"defect {_num(v.get('max_defect'), nan):.1e}, foot margin {_num(v.get('min_foot_margin'), nan):.3g}, "
+            f"defect {_num(v.get('max_defect'), nan):.1e}, {reports}"
             f"penetration {1000 * _num(v.get('max_penetration'), nan):.1f} mm "
             f"(other points {1000 * _num(v.get('max_inactive_penetration'), nan):.1f} mm)"
         )
@@ -174,14 +186,15 @@ class Result:
         atomically: a reader sees the old result or the new one, never a mix."""
         from ocp.storage import dumps_json, staged, write_atomic
 
-        meta = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in self.ARRAYS}
+        meta = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in (*self.ARRAYS, "constraints")}
         meta["phases"] = [asdict(p) for p in self.phases]
         meta["definition"] = self.definition.to_dict() if self.definition is not None else None
         meta = {"schema": SCHEMA, **meta, "success": self.success}
         text = dumps_json(meta)
         directory = Path(directory)
         arrays = io.BytesIO()
-        np.savez(arrays, **{k: getattr(self, k) for k in self.ARRAYS})
+        np.savez(arrays, **{k: getattr(self, k) for k in self.ARRAYS},
+                 **{CONSTRAINT + name: values for name, values in self.constraints.items()})
         with staged(directory, replaces={"result.npz", "result.json"}) as stage:
             write_atomic(stage / "result.npz", arrays.getvalue())  # errors name the file and the reason
             write_atomic(stage / "result.json", text)
@@ -204,15 +217,16 @@ class Result:
             raise ValueError(f"corrupt Result: {meta_path} is not JSON ({err})") from None
         try:
             with np.load(arrays_path) as data:
-                missing = [k for k in cls.ARRAYS if k not in data.files]
-                if missing:
-                    raise ValueError(f"corrupt Result: {arrays_path} has no array(s) {missing}")
-                arrays = {k: data[k] for k in cls.ARRAYS}
+                arrays = {k: data[k] for k in data.files}
         except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as err:
-            if str(err).startswith("corrupt Result"):
-                raise
             raise ValueError(f"corrupt Result: cannot read {arrays_path} ({err})") from None
-        return cls._from_parts(meta, arrays, meta_path)
+        arrays = _renamed(meta, arrays) if isinstance(meta, dict) and meta.get("schema", 1) in (1, 2) else arrays
+        missing = [k for k in cls.ARRAYS if k not in arrays]
+        if missing:
+            raise ValueError(f"corrupt Result: {arrays_path} has no array(s) {missing}")
+        constraints = {k[len(CONSTRAINT):]: v for k, v in arrays.items() if k.startswith(CONSTRAINT)}
+        arrays = {k: arrays[k] for k in cls.ARRAYS}
+        return cls._from_parts(meta, {**arrays, "constraints": constraints}, meta_path)
 
     @classmethod
     def _from_parts(cls, meta, arrays: dict, source) -> "Result":
@@ -220,10 +234,10 @@ class Result:
             raise ValueError(f"corrupt Result: {source} holds a JSON {type(meta).__name__}, not an object")
         meta = dict(meta)
         schema = meta.pop("schema", 1)
-        if schema not in (1, SCHEMA):
+        if schema not in range(1, SCHEMA + 1):
             raise ValueError(f"{source} has result schema {schema}; this getup reads schemas 1 to {SCHEMA}")
         meta.pop("success", None)
-        names = {f.name for f in fields(cls)} - set(cls.ARRAYS)
+        names = {f.name for f in fields(cls)} - set(cls.ARRAYS) - {"constraints"}
         required = ("task", "backend", "options", "point_names", "active", "costs", "phases")
         missing = [k for k in required if k not in meta]
         if missing:
@@ -246,6 +260,8 @@ class Result:
             meta["definition"] = Task.from_dict(meta["definition"])
         meta["validation"] = {k: (np.inf if v is None and k.startswith("min_") else v)
                               for k, v in meta.get("validation", {}).items()}
+        if schema < 3:
+            meta["grids"] = {_NEW_NAMES.get(k, k): g for k, g in (meta.get("grids") or {}).items() if k != "foot_margins"}
         result = cls(**meta, **arrays)
         result._check_shapes(source)
         return result
@@ -254,13 +270,29 @@ class Result:
         n = self.t.shape[0] if self.t.ndim == 1 else -1
         nq, P = (self.q.shape[1] if self.q.ndim == 2 else -1), len(self.point_names)
         expected = {"t": (n,), "q": (n, nq), "v": (n, nq), "u": (n - 1, nq), "forces": (n - 1, P, 2),
-                    "hinge": (n - 1, 2), "points": (n, 2, P)}
+                    "base_reaction": (n - 1, 2), "points": (n, 2, P)}
         for name, shape in expected.items():
             if getattr(self, name).shape != shape or n < 2:
                 raise ValueError(f"corrupt Result: {source}: {name} has shape {getattr(self, name).shape}, "
                                  f"expected {shape}")
-        if self.foot_margins.ndim != 2 or self.foot_margins.shape[0] != n - 1:
-            raise ValueError(f"corrupt Result: {source}: foot_margins has shape {self.foot_margins.shape}")
+        for name, values in self.constraints.items():
+            if values.ndim != 2 or values.shape[0] not in (n - 1, n):
+                raise ValueError(f"corrupt Result: {source}: constraint {name!r} has shape {values.shape}")
+
+
+_NEW_NAMES = {"hinge": "base_reaction"}  # schema 2's array names, renamed in schema 3
+
+
+def _renamed(meta: dict, arrays: dict) -> dict:
+    """Schema 1 and 2 arrays under schema 3's names: "hinge" is the base reaction, and
+    "foot_margins" the values of the task's reporting constraint term (the humanoid's feet)."""
+    arrays = {_NEW_NAMES.get(k, k): v for k, v in arrays.items()}
+    margins = arrays.pop("foot_margins", None)
+    if margins is not None and margins.ndim == 2 and margins.shape[1]:
+        terms = (meta.get("definition") or {}).get("constraints") or []
+        name = next((t.get("name", "foot") for t in terms if t.get("type") == "FootConstraint"), "foot")
+        arrays[CONSTRAINT + name] = margins
+    return arrays
 
 
 def _num(value, default: float) -> float:

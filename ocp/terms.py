@@ -93,8 +93,13 @@ class Constraint(Term):
     def bounds(self, size: int) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(size), np.full(size, np.inf)
 
-    #: Key of the Result's validation that reports the smallest margin (or None).
+    #: Key of the Result's validation that reports the smallest margin (or None); a term that
+    #: reports has its values in ``Result.constraints[name]`` too.
     report: ClassVar[str | None] = None
+
+    def row_names(self, size: int) -> list[str]:
+        """Names of the expression's ``size`` rows, for messages (a simulated run names the one it broke)."""
+        return [f"row {i}" for i in range(size)]
 
 
 def _weight(self, name: str) -> None:

@@ -203,7 +203,7 @@ FAILING_QP = {"mode": "robust", "iter_max": 1}
 @pytest.mark.solve
 def test_a_failed_rti_qp_falls_back_to_an_ipopt_re_plan_and_is_counted(plan, models):
     """Every QP fails and so does every damping retry: each period then re-plans with Ipopt from
-    the shifted previous point, the run stands all the same, and the report counts each one."""
+    the shifted previous point, the run reaches the goal all the same, and the report counts each one."""
     run = mpc.closed_loop(plan, models["pinocchio"], horizon=10, settle=0.5, open_loop=False, mode="rti",
                           qpsol_options=FAILING_QP)["closed_loop"]
     assert run.success, mpc.summary(run)

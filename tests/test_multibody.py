@@ -55,7 +55,7 @@ def test_multibody_and_midpoint_find_the_same_motion(models):
     multi = problem.solve()
     assert mid.success and multi.success, multi.summary()
     np.testing.assert_allclose(multi.q, mid.q, atol=0.02)
-    np.testing.assert_allclose(multi.hinge, mid.hinge, atol=0.02 * 697.0)
+    np.testing.assert_allclose(multi.base_reaction, mid.base_reaction, atol=0.02 * 697.0)
     assert sum(multi.costs.values()) == pytest.approx(sum(mid.costs.values()), rel=0.01)
     # Started from the midpoint solution, the dynamic stage alone lands on the same optimum.
     again = problem.solve(guess=Guess(mid), pseudo_static=False)

@@ -12,7 +12,7 @@ from ocp.humanoid import TASK_NAMES, Weights, humanoid_task
 from ocp.inputs import Guess
 from ocp.problem import Problem
 from ocp.result import Result
-from ocp.strategies import solve
+from ocp import solve
 
 SMALL_N = 30
 pytestmark = pytest.mark.solve  # nearly every test here runs Ipopt
@@ -101,8 +101,11 @@ def test_variable_counts_are_the_thesis(models, tasks):
 def test_save_then_load_gives_the_same_result(reference, tmp_path):
     reference.save(tmp_path)
     loaded = Result.load(tmp_path)
-    for name in ("t", "q", "v", "u", "forces", "hinge", "foot_margins", "points"):
+    for name in ("t", "q", "v", "u", "forces", "base_reaction", "points"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(reference, name))
+    assert set(loaded.constraints) == {"foot"} and loaded.constraints["foot"].shape == (reference.u.shape[0], 5)
+    np.testing.assert_array_equal(loaded.constraints["foot"], reference.constraints["foot"])
+    assert loaded.times("constraint:foot").shape == (reference.u.shape[0],)
     assert loaded.costs == reference.costs
     assert loaded.phases == reference.phases
     assert loaded.validation == reference.validation

@@ -28,7 +28,7 @@ def result(models):
 def test_a_saved_result_carries_everything_to_reproduce_it(result, tmp_path):
     result.save(tmp_path)
     meta = json.loads((tmp_path / "result.json").read_text(), parse_constant=lambda c: pytest.fail(f"JSON has {c}"))
-    assert meta["schema"] == 2 and meta["definition"]["contact"]["kappa"] == 5e4
+    assert meta["schema"] == 3 and meta["definition"]["contact"]["kappa"] == 5e4
     assert meta["definition"]["constraints"][0]["foot"] == {"a01": 0.2, "a02": 0.058, "mu": 1.0}
     assert meta["model"]["urdf"].startswith("<?xml") and "/work/" not in json.dumps(meta)  # no absolute paths
     assert set(meta["versions"]) >= {"casadi", "pin", "numpy", "getup-trajopt"}
@@ -59,6 +59,27 @@ def test_a_result_of_the_older_schema_loads_and_redraws(result, tmp_path):
     assert old.definition is None and old.grids == {}
     np.testing.assert_allclose(old.times("u"), result.times("u"))
     assert _urdf_text(old) == robot.HUMANOID_URDF.read_text()
+
+
+@pytest.mark.solve
+def test_a_result_of_schema_2_loads_under_the_new_names(result, tmp_path):
+    """Schema 2 named two arrays after the humanoid: "hinge" is the base reaction now, and
+    "foot_margins" the foot term's constraint values."""
+    result.save(tmp_path)
+    meta = json.loads((tmp_path / "result.json").read_text())
+    meta["schema"] = 2
+    meta["grids"] = {("hinge" if k == "base_reaction" else k): g for k, g in meta["grids"].items()
+                     if not k.startswith("constraint:")} | {"foot_margins": "intervals"}
+    (tmp_path / "result.json").write_text(json.dumps(meta))
+    with np.load(tmp_path / "result.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["hinge"], arrays["foot_margins"] = arrays.pop("base_reaction"), arrays.pop("constraint:foot")
+    np.savez(tmp_path / "result.npz", **arrays)
+    old = Result.load(tmp_path)
+    np.testing.assert_array_equal(old.base_reaction, result.base_reaction)
+    np.testing.assert_array_equal(old.constraints["foot"], result.constraints["foot"])
+    assert old.grids["base_reaction"] == "intervals" and "hinge" not in old.grids
+    assert old.summary() == result.summary()
 
 
 @pytest.mark.solve

@@ -7,7 +7,7 @@ import pytest
 
 from ocp.humanoid import humanoid_task
 from ocp.result import Result
-from ocp.simulate import Push, Simulation, link_com, parse_push, run, to_result
+from ocp.fidelity.simulate import Push, Simulation, link_com, parse_push, run, to_result
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +78,7 @@ def test_standing_held_passes_and_a_hard_push_slides_the_feet_while_it_acts(mode
 
 def test_a_push_changes_the_motion_by_its_impulse(models, standing):
     """Over a short push the generalised momentum M v changes by J_c^T F dt (gravity is held)."""
-    from ocp.simulate import link_com_jacobian
+    from ocp.fidelity.simulate import link_com_jacobian
 
     model = models["pinocchio"]
     x0 = np.concatenate([standing.start, np.zeros(model.nq)])

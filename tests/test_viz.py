@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from ocp.solver import solve  # noqa: E402
+from ocp import solve  # noqa: E402
 from viz import figures, write_outputs  # noqa: E402
 from viz.animation import export_html  # noqa: E402
 

@@ -186,8 +186,8 @@ def heel_constraints(result):
     foot = foot_of(result.definition) if result.definition is not None else None
     foot = foot or Foot(**(result.options.get("foot") or {}))  # a Result of schema 1 kept it there
     a01, a02, mu = foot.a01, foot.a02, foot.mu
-    tm = result.times("hinge")
-    ft, fn = result.hinge[:, 0], result.hinge[:, 1]
+    tm = result.times("base_reaction")
+    ft, fn = result.base_reaction[:, 0], result.base_reaction[:, 1]
     cop = result.u[:, 0] / np.where(np.abs(fn) > 1e-9, fn, np.nan)
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     axes[0].plot(tm, fn)

@@ -14,7 +14,7 @@ from ocp.tasks import Task
 from ocp.terms import Acceleration, Constraint, PointHeight, Torque, Velocity, register
 from robot.checks import non_negative, vector
 from robot.contact import ContactModel
-from robot.foot import Foot, margins
+from robot.foot import MARGINS, Foot, margins
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,9 @@ class FootConstraint(Constraint):
 
     def structure(self) -> tuple:
         return ("FootConstraint", self.name, self.joint)
+
+    def row_names(self, size: int) -> list[str]:
+        return list(MARGINS) if size == len(MARGINS) else super().row_names(size)
 
     def check(self, model) -> None:
         if not 0 <= self.joint < model.nq:

@@ -56,7 +56,7 @@ from ocp.formulation import joint_bounds
 from ocp.inputs import Boundary, Guess, Values
 from ocp.problem import Problem
 from ocp.result import Result
-from ocp.transcriptions import Midpoint
+from ocp.transcriptions import scheme_options, transcription
 
 MIN_INTERVALS = 10  # the goal is never asked for sooner than this many intervals ahead
 SETTLE = 1.0  # s the runs go on after the task's end, holding the goal
@@ -65,6 +65,17 @@ MODES = ("ipopt", "rti")
 #: What an RTI period does when its QP fails, in order (see the module).
 FALLBACKS = ("damping", "ipopt", "previous")
 DAMPING_RETRIES = (10.0, 100.0)  # the damping's factors tried by the "damping" fallback
+
+
+def clocked(scheme):
+    """The plan's scheme with a clock: it keeps each re-plan's time-varying terms on the task's
+    time (the relaxed hand height). Re-planning needs one that takes a clock and moving ends."""
+    options = scheme_options(scheme)
+    try:
+        return transcription(scheme.name, **{**options, "clock": True})
+    except ValueError:
+        raise ValueError(f"re-planning needs a transcription with a clock and moving ends (midpoint), not "
+                         f"{scheme.name}: plan with transcription='midpoint'") from None
 
 
 def shift(nlp, iterate: dict) -> dict:
@@ -149,8 +160,7 @@ class Replanner:
             raise ValueError(f"horizon must be 1 ... {self.N} intervals (the plan's N), got {horizon}")
         self.min_intervals = max(1, min(int(min_intervals), self.horizon))
         self.task = task.with_options(N=self.horizon, T=self.horizon * self.dt)
-        # A clock keeps each re-plan's time-varying terms on the task's time (the relaxed hand height).
-        self.problem = Problem(self.task, model, transcription=Midpoint(clock=True),
+        self.problem = Problem(self.task, model, transcription=clocked(plan.transcription),
                                contacts=contacts or plan.options.get("contacts", "augmented"),
                                inactive=inactive or plan.options.get("inactive", "minimal"))
         self.lower, self.upper = joint_bounds(model, self.task)
@@ -335,13 +345,13 @@ def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon:
 
 
 def summary(result: Result) -> str:
-    """One line: whether a simulated run stood up, or when and why it failed; its re-plan times."""
+    """One line: whether a simulated run reached the task's goal, or when and why it failed; its re-plan times."""
     sim = result.validation["simulation"]
     errors = np.degrees(sim["final_angle_errors"])
     if sim["failure"]:
         text = f"FAILED at t = {sim['failure']['time']:.2f} s ({sim['failure']['what']})"
     else:
-        text = (f"{'stands' if result.success else 'does not stand'}: joints {', '.join(f'{e:.2f}' for e in errors)} "
+        text = (f"{'reaches the goal' if result.success else 'does not reach the goal'}: joints {', '.join(f'{e:.2f}' for e in errors)} "
                 f"deg from the goal, rates up to {np.degrees(max(sim['final_rates'])):.2f} deg/s at t = "
                 f"{sim['duration']:.2f} s")
     mpc = result.validation.get("mpc")

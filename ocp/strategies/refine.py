@@ -48,7 +48,7 @@ def resampled(result: Result, task) -> Result:
     u = result.sample(scheme.times(result._grid("u"), t), names=("u",))["u"]
     forces = result.sample(scheme.times(result._grid("forces"), t), names=("forces",))["forces"]
     return replace(result, t=t, q=at_nodes["q"], v=at_nodes["v"], points=at_nodes["points"], u=u, forces=forces,
-                   hinge=np.zeros((task.N, 2)), foot_margins=np.zeros((task.N, result.foot_margins.shape[1])))
+                   base_reaction=np.zeros((task.N, 2)), constraints={})  # not a start's blocks
 
 
 def refine(problem: Problem, tol: float, values: Values | None = None, boundary: Boundary | None = None,

@@ -9,7 +9,7 @@ A transcription (rockit's ``method``, bioptim's ``ode_solver``) provides
 - ``times(grid, t_nodes)``: the times of each grid;
 - ``stages(formulation, layout)``: the :class:`ocp.assembly.Stage` pieces, with their
   constraints, their bounds and their named outputs (``cost:<term>``, ``forces``,
-  ``reaction``, each constraint by name), each stage labelled with the grid it lives on;
+  ``base_reaction``, each constraint by name), each stage labelled with the grid it lives on;
 - ``bounds(layout, lower, upper, start, goal)``: variable bounds;
 - ``initial_guess(layout, start, goal, T, nodes=None)``: state and input guesses (contact
   variables come from the contact formulation); ``nodes`` the task's non-uniform grid;

@@ -34,9 +34,9 @@ constraints (the humanoid's foot) and the node's share of every cost. The interv
 the midpoint: its residual with ac and u(t_c) = (u_i + u_i+1) / 2 (u_N-1 on the last interval),
 its contact variables (block ``<name>``, (N, ...), the midpoint rule's block: augmented f
 (N, n_forces, 2)), its constraints, the four defects and the midpoint's share of every cost. The
-interval stage's ``forces``, ``modelled`` and ``reaction`` outputs, and the constraints the Result
-reads (``foot``: its ``foot_margins``), are the midpoint's, so the Result's ``forces``, ``hinge``
-and ``foot_margins`` keep their meaning and grid ``intervals``. Constraints of the state alone
+interval stage's ``forces``, ``modelled`` and ``base_reaction`` outputs, and the constraints the Result
+reads (``foot``: its ``constraints["foot"]``), are the midpoint's, so the Result's ``forces``, ``base_reaction``
+and ``constraints`` keep their meaning and grid ``intervals``. Constraints of the state alone
 (the guard heights of inactive points) hold at the nodes, relaxed at the fixed ends as in the
 midpoint rule, and at every midpoint. Joint bounds hold on q and qc.
 
@@ -147,7 +147,7 @@ class HermiteSimpson:
         g, lbg, ubg = stack(rows)
         costs = {f"cost:{k}": dt * SIMPSON[1] * c for k, c in {**at["costs"], **state_costs}.items()}
         outputs = {**{r[0]: r[1] for r in rows}, **costs, "forces": at["forces"], "modelled": at["modelled"],
-                   "reaction": at["reaction"]}
+                   "base_reaction": at["base_reaction"]}
         following = np.r_[np.arange(1, N), N - 2]
         interval = Stage(
             name="interval",
@@ -238,7 +238,7 @@ class HermiteSimpson:
         v by its derivative, the quadratic through v_i, vc, v_i+1 (both exact at the nodes).
         Without v, q and any other node block (points) are interpolated linearly. Blocks at the
         interval starts (u) change linearly to the next start's value and are held over the last
-        interval; midpoint blocks (forces, hinge, foot margins) are held constant over their
+        interval; midpoint blocks (forces, base reaction, constraints) are held constant over their
         interval.
         """
         t, i = sample_times(t, t_nodes)

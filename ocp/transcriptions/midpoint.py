@@ -84,7 +84,7 @@ class Midpoint:
         g, lbg, ubg = stack(rows)
         costs = {f"cost:{k}": v * dt for k, v in at["costs"].items()}
         outputs = {**{r[0]: r[1] for r in rows}, **costs, "forces": at["forces"], "modelled": at["modelled"],
-                   "reaction": at["reaction"]}
+                   "base_reaction": at["base_reaction"]}
         var_index = [index[name].reshape(N, -1) for name in variables]
         interval = Stage(
             name="interval", z=ca.vertcat(q0, q1, v0, v1, u, *[ca.vec(v) for v in variables.values()]),

@@ -314,7 +314,7 @@ class Multibody(Midpoint):
         gi = ca.vertcat(*[r[1] for r in rows])
         lbg = np.concatenate([np.broadcast_to(r[2], r[1].numel()) for r in rows])
         ubg = np.concatenate([np.broadcast_to(r[3], r[1].numel()) for r in rows])
-        outputs = {**{r[0]: r[1] for r in rows}, **costs, "forces": forces, "modelled": modelled, "reaction": H[0],
+        outputs = {**{r[0]: r[1] for r in rows}, **costs, "forces": forces, "modelled": modelled, "base_reaction": H[0],
                    "hinge_forces": ca.horzcat(*H)}
         var_index = [index[name].reshape(N, -1) for name in variables]
         lk, lr = index["links"].reshape(N + 1, -1), index["link_rates"].reshape(N + 1, -1)

@@ -37,7 +37,7 @@ sub-steps: by default the scheme takes the fewest that keep every step within ``
 (0.8 ms), settled from the task when the Problem is built (:meth:`MultipleShooting.for_task`).
 
 Grids: ``nodes`` (t_0 ... t_N) and ``intervals``, whose times are the interval *start* times
-t_0 ... t_N-1, where ``forces``, ``hinge`` and ``foot_margins`` are evaluated and where u_i
+t_0 ... t_N-1, where ``forces``, ``base_reaction`` and ``constraints`` are evaluated and where u_i
 starts to act. :meth:`MultipleShooting.sample` interpolates q by cubic Hermite polynomials
 between the nodes with v as their slopes, and v as those cubics' derivative (exact at the nodes;
 without the model at hand it cannot re-run the integrator); interval blocks are held constant.
@@ -211,7 +211,7 @@ class MultipleShooting:
         # and by the cost terms alike, are shared (the Hessian shrinks by a quarter).
         g, cost = ca.cse([g, sum(cost_outputs.values()) if cost_outputs else ca.SX(0)])
         outputs = {**{r[0]: r[1] for r in rows + substep_rows}, **cost_outputs, "forces": start["forces"],
-                   "modelled": start["modelled"], "reaction": start["reaction"]}
+                   "modelled": start["modelled"], "base_reaction": start["base_reaction"]}
         var_index = [index[name].reshape(N, -1) for name in variables]
         interval = Stage(
             name="interval", z=ca.vertcat(q0, q1, v0, v1, u, *[ca.vec(x) for x in variables.values()]),

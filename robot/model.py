@@ -2,11 +2,13 @@
 
 Symbols (README, "Notation"): q joint angles, v = dq/dt, a = dv/dt (rad, rad/s, rad/s^2);
 tau joint torques (N m); M(q) the mass matrix; h(q, v) = C(q, v) v + G(q) the bias; points are
-positions in the plane of motion (m), stacked as columns of a 2 x n_points matrix.
+positions in the plane of motion (m), stacked as columns of a 2 x n_points matrix; link k's
+centre of mass c_k(q) (m, (2,)) moves at J_k(q) v, and a force F on it adds the torques J_k^T F.
 """
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -14,6 +16,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from robot.links import Links
 
 #: Names of the casadi Functions of the interface, with their inputs and outputs.
 INTERFACE = {
@@ -58,6 +61,9 @@ class Model:
         ``com_acceleration(q, v, a) -> c_ddot`` (2).
     point_jacobians
         One casadi Function ``(q) -> J`` (2 x nq) per point; see :meth:`point_jacobian`.
+    links
+        The moving links (:class:`robot.links.Links`): their names (``link_names``), masses and
+        centres of mass with their Jacobians; see :meth:`link_com` and :meth:`link_com_jacobian`.
     params
         The backend's description of the robot (the humanoid's ``HumanoidParams``), or None for a
         robot loaded from an arbitrary URDF. ``ocp/`` never reads it.
@@ -98,6 +104,7 @@ class Model:
     com: ca.Function
     com_acceleration: ca.Function
     point_jacobians: tuple[ca.Function, ...]
+    links: Links
     params: object | None = None
     urdf_path: Path | None = None
     urdf: str | None = field(default=None, repr=False)
@@ -130,6 +137,11 @@ class Model:
                 )
         if len(self.point_jacobians) != len(self.point_names):
             raise TypeError("one point Jacobian per point is required")
+        if not isinstance(self.links, Links):
+            raise TypeError(f"{self.name}: links must be a robot.links.Links, got {type(self.links).__name__}")
+        for f in (*self.links.coms, *self.links.jacobians):
+            if f.size1_in(0) != self.nq:
+                raise TypeError(f"{self.name}: {f.name()} takes q of size {f.size1_in(0)}, expected {self.nq}")
 
     @property
     def n_points(self) -> int:
@@ -162,6 +174,36 @@ class Model:
         if not 0 <= k < self.n_points:
             raise IndexError(f"point index {k} out of range for {self.n_points} points")
         return self.point_jacobians[k](q)
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """Names of the moving links, in chain order (link k is moved by joint k)."""
+        return self.links.names
+
+    @property
+    def n_links(self) -> int:
+        return len(self.links.names)
+
+    def link_index(self, link: int | str) -> int:
+        """Index of link ``link`` (its name, or an index, checked) in ``link_names``."""
+        if isinstance(link, str):
+            try:
+                return self.links.names.index(link)
+            except ValueError:
+                raise ValueError(f"{self.name} has no link '{link}'; its links are {list(self.links.names)}") from None
+        k = operator.index(link)
+        if not 0 <= k < self.n_links:
+            raise IndexError(f"link index {k} out of range for the {self.n_links} links of {self.name}")
+        return k
+
+    def link_com(self, q, link: int | str):
+        """Centre of mass (m, (2,)) of link ``link`` (index or name) at q, numeric or symbolic."""
+        return self.links.coms[self.link_index(link)](q)
+
+    def link_com_jacobian(self, q, link: int | str):
+        """Jacobian (2 x nq) of link ``link``'s centre of mass: it moves at ``J @ v``, and a force
+        F (N) on it adds the joint torques ``J.T @ F``."""
+        return self.links.jacobians[self.link_index(link)](q)
 
     @cached_property
     def contact_torques(self) -> ca.Function:

@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from robot.links import from_pinocchio
 from robot.model import Model
 from robot.params import HumanoidParams
 from robot.urdf import (
@@ -200,6 +201,7 @@ def _build(xml, points, gravity, name, source, urdf_path, params=None, limits=Tr
         point_jacobians=tuple(
             planar(f"point_jacobian_{k}", [q], ["q"], "J") for k in range(len(points))
         ),
+        links=from_pinocchio(model),
         params=params,
         urdf_path=urdf_path,
         urdf=xml,

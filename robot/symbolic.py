@@ -5,6 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from robot.links import on_segments
 from robot.model import Model
 from robot.params import HumanoidParams
 
@@ -14,8 +15,9 @@ def humanoid_model(backend: str, params: HumanoidParams, q, v, a, M, h, G, C, po
     """A humanoid :class:`Model` from SX expressions in the symbols q, v, a (each (nq,)).
 
     M, h, G, C are the dynamics; ``points`` is 2 x n_points, ``jacobians`` one 2 x nq matrix per
-    point, ``com`` and ``com_acc`` the CoM position and acceleration. The forward dynamics are a
-    symbolic linear solve of M a = tau - h: the thesis's "state space form".
+    point, ``com`` and ``com_acc`` the CoM position and acceleration; link k runs from point k to
+    point k + 1, its centre of mass a_k - c_k from its joint. The forward dynamics are a symbolic
+    linear solve of M a = tau - h: the thesis's "state space form".
     """
     from robot.urdf import HUMANOID_URDF, humanoid_urdf
 
@@ -44,6 +46,8 @@ def humanoid_model(backend: str, params: HumanoidParams, q, v, a, M, h, G, C, po
         com=fn("com", [q], [com], ["q"], ["c"]),
         com_acceleration=fn("com_acceleration", [q, v, a], [com_acc], ["q", "v", "a"], ["c_ddot"]),
         point_jacobians=tuple(fn(f"point_jacobian_{k}", [q], [J], ["q"], ["J"]) for k, J in enumerate(jacobians)),
+        links=on_segments(params.link_names, params.m, params.com_offsets() / np.asarray(params.a), q, points,
+                          jacobians),
         params=params,
         urdf_path=HUMANOID_URDF if params == HumanoidParams() else None,
         urdf=humanoid_urdf(params),

@@ -64,7 +64,7 @@ def simulator(model, force_points, rtol: float = 1e-8, atol: float = 1e-10,
     Its parameters are ``p = [u(0); u(1); contact parameters; dt]`` (2 nq + 5 values: the
     control at the interval's start and end, N m; :class:`ContactModel` values; the interval's
     length, s), followed by ``[F_x; F_y]`` (N), a force on the centre of mass of link
-    ``push_link`` (an index into ``model.params.link_names``), when it is not None.
+    ``push_link`` (an index into ``model.link_names``), when it is not None.
     """
     key = (id(model), tuple(force_points), float(rtol), float(atol), int(max_num_steps), push_link)
     if key not in _INTEGRATORS:
@@ -72,27 +72,15 @@ def simulator(model, force_points, rtol: float = 1e-8, atol: float = 1e-10,
     return _INTEGRATORS[key]
 
 
-def link_com_jacobian(model, link: int) -> ca.Function:
-    """``J(q)`` (2 x nq) of link ``link``'s centre of mass: its velocity is J v.
-
-    Link k runs from point k to point k + 1 with its centre of mass on that line, a_k - c_k
-    from its joint (:class:`robot.params.HumanoidParams`), so it is the points' Jacobians
-    interpolated: the same for every backend of the humanoid.
-    """
-    p = model.params
-    frac = (p.a[link] - p.c[link]) / p.a[link]
-    q = ca.SX.sym("q", model.nq)
-    J = (1 - frac) * model.point_jacobians[link](q) + frac * model.point_jacobians[link + 1](q)
-    return ca.Function("link_com_jacobian", [q], [J], ["q"], ["J"])
+def link_com_jacobian(model, link: int | str) -> ca.Function:
+    """``J(q)`` (2 x nq) of link ``link``'s (index or name) centre of mass: its velocity is J v,
+    and a force F on it adds the joint torques J^T F (:meth:`robot.Model.link_com_jacobian`)."""
+    return model.links.jacobians[model.link_index(link)]
 
 
-def link_com(model, link: int) -> ca.Function:
-    """``c(q)`` (2,): link ``link``'s centre of mass, m."""
-    p = model.params
-    frac = (p.a[link] - p.c[link]) / p.a[link]
-    q = ca.SX.sym("q", model.nq)
-    P = model.points(q)
-    return ca.Function("link_com", [q], [(1 - frac) * P[:, link] + frac * P[:, link + 1]], ["q"], ["c"])
+def link_com(model, link: int | str) -> ca.Function:
+    """``c(q)`` (2,): link ``link``'s (index or name) centre of mass, m (:meth:`robot.Model.link_com`)."""
+    return model.links.coms[model.link_index(link)]
 
 
 def failure_reason(err: Exception, max_num_steps: int) -> str:

@@ -94,10 +94,8 @@ def parse_push(text: str) -> Push:
 
 
 def link_index(model, link: str) -> int:
-    """Index of link ``link`` of a model that names its links (the humanoid's params)."""
-    names = tuple(getattr(model.params, "link_names", ()) or ())
-    if not names:
-        raise ValueError(f"{model.name} does not describe its links (no params): it cannot be pushed")
+    """Index of link ``link`` (a name) in ``model.link_names``, the links a push can act on."""
+    names = model.link_names
     if link not in names:
         raise ValueError(f"unknown link {link!r}; the links of {model.name} are {', '.join(names)}")
     return names.index(link)

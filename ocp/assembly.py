@@ -188,7 +188,7 @@ class BlockNLP:
         weights = np.asarray(weights, dtype=np.int64).ravel()
         if budgets and not weights.size:
             raise ValueError("budgets need the indices of the cost weights in p")
-        self.budgets, self.weights, self.n_own = int(budgets), weights, int(n_parameters)
+        self.budgets, self.weights, self.n_stage_parameters = int(budgets), weights, int(n_parameters)
         self.n_parameters = n_parameters + self.budgets * weights.size
         p_all = ca.MX.sym("p", self.n_parameters)
         p = p_all[:n_parameters]

@@ -108,9 +108,11 @@ class Boundary:
             finite = np.asarray(value, dtype=float) if f.name.startswith("q_") else None
             if finite is not None and np.any(np.isnan(finite)):
                 raise ValueError(f"Boundary.{f.name} must not hold NaN, got {list(finite)}")
-            object.__setattr__(self, f.name, tuple(finite) if finite is not None else vector(f"Boundary.{f.name}", value))
-        if self.goal_node is not None:
-            if isinstance(self.goal_node, bool) or not isinstance(self.goal_node, (int, np.integer)) or self.goal_node < 1:
+            checked = tuple(finite) if finite is not None else vector(f"Boundary.{f.name}", value)
+            object.__setattr__(self, f.name, checked)
+        node = self.goal_node
+        if node is not None:
+            if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or node < 1:
                 raise ValueError(f"Boundary.goal_node must be a node number >= 1, got {self.goal_node!r}")
             object.__setattr__(self, "goal_node", int(self.goal_node))
 

@@ -68,15 +68,15 @@ def test_a_re_plan_from_the_plans_own_state_is_the_plan(plan, models):
     finds the plan's own remainder again (Bellman): start velocity, goal node and clock are right."""
     replanner = mpc.Replanner(plan, models["pinocchio"])
     k = 8
-    aim = replanner.targets(k)
-    assert aim["goal_node"] == plan.q.shape[0] - 1 - k
+    target = replanner.targets(k)
+    assert target["goal_node"] == plan.q.shape[0] - 1 - k
     start = np.clip(plan.q[k], replanner.lower, replanner.upper)  # Ipopt's bound relaxation: 1e-8
     again = replanner.problem.solve(Values(clock=(k / replanner.N, 1.0)),
-                                    Boundary(start=start, start_velocity=plan.v[k], goal_node=aim["goal_node"]),
+                                    Boundary(start=start, start_velocity=plan.v[k], goal_node=target["goal_node"]),
                                     Guess(mpc.window(plan, k, replanner.N)), pseudo_static=False)
     assert again.success, again.summary()
-    np.testing.assert_allclose(again.q[:aim["goal_node"] + 1], plan.q[k:], atol=1e-5)
-    np.testing.assert_allclose(again.q[aim["goal_node"]:], np.broadcast_to(plan.q[-1], again.q[aim["goal_node"]:].shape),
+    np.testing.assert_allclose(again.q[:target["goal_node"] + 1], plan.q[k:], atol=1e-5)
+    np.testing.assert_allclose(again.q[target["goal_node"]:], np.broadcast_to(plan.q[-1], again.q[target["goal_node"]:].shape),
                                atol=1e-9)  # held at the goal after it
 
 
@@ -123,16 +123,16 @@ def test_the_cli_names_a_bad_push_before_any_work(push, message, tmp_path, capsy
 
 
 def _re_plan(plan, replanner, k: int):
-    """The re-plan at period k from the plan's own state, solved by Ipopt: (q, v, aim, Result)."""
+    """The re-plan at period k from the plan's own state, solved by Ipopt: (q, v, target, Result)."""
     q, v = np.clip(plan.q[k], replanner.lower, replanner.upper), plan.v[k]
-    aim = replanner.targets(k)
-    aim["clock"] = (k / replanner.N, replanner.horizon / replanner.N)
-    aim["q_lower"], aim["q_upper"] = replanner.lower, replanner.upper
-    values, boundary = replanner.inputs(q, v, aim)
+    target = replanner.targets(k)
+    target["clock"] = (k / replanner.N, replanner.horizon / replanner.N)
+    target["q_lower"], target["q_upper"] = replanner.lower, replanner.upper
+    values, boundary = replanner.inputs(q, v, target)
     solved = replanner.problem.solve(values, boundary, Guess(mpc.window(plan, k, replanner.horizon)),
                                      pseudo_static=False)
     assert solved.success, solved.summary()
-    return q, v, aim, solved
+    return q, v, target, solved
 
 
 @pytest.mark.solve
@@ -141,9 +141,9 @@ def test_a_re_plan_that_holds_the_goal_is_not_overconstrained(plan, models, capf
     are fixed there, so casadi counts no more equalities than variables (it warned on every such
     re-plan when the held velocities were fixed too), and the velocities come out zero all the same."""
     replanner = mpc.Replanner(plan, models["pinocchio"])
-    q, v, aim, solved = _re_plan(plan, replanner, k=15)
-    assert aim["goal_node"] == 10
-    numbers = replanner.problem.numbers(*replanner.inputs(q, v, aim))
+    q, v, target, solved = _re_plan(plan, replanner, k=15)
+    assert target["goal_node"] == 10
+    numbers = replanner.problem.numbers(*replanner.inputs(q, v, target))
     equalities = np.sum(numbers["lbx"] == numbers["ubx"]) + np.sum(numbers["lbg"] == numbers["ubg"])
     assert equalities <= len(numbers["lbx"])
     assert "overconstrained" not in capfd.readouterr().err
@@ -165,13 +165,13 @@ def test_an_rti_step_from_a_converged_re_plan_does_not_move(plan, models, hessia
     wrong stage-wise reduction, would move it)."""
     replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti", hessian=hessian, qpsol=qpsol,
                               qpsol_options=options)
-    q, v, aim, solved = _re_plan(plan, replanner, k=5)
-    step = replanner.rti.step(solved.iterate, **replanner.problem.numbers(*replanner.inputs(q, v, aim)))
+    q, v, target, solved = _re_plan(plan, replanner, k=5)
+    step = replanner.rti.step(solved.iterate, **replanner.problem.numbers(*replanner.inputs(q, v, target)))
     assert step["success"], step["status"]
     u = replanner.problem.nlp(False).layout.unpack(step["step"])["u"]
     assert np.abs(u).max() < 5e-3  # N m (ProxQP's and Ipopt's tolerances), against torques of tens of N m
     # the same point with another clock (the hand-height term's time) is not a solution: 0.07 N m
-    other_clock = replanner.problem.numbers(*replanner.inputs(q, v, {**aim, "clock": (0.0, 0.5)}))
+    other_clock = replanner.problem.numbers(*replanner.inputs(q, v, {**target, "clock": (0.0, 0.5)}))
     wrong = replanner.rti.step(solved.iterate, **other_clock)
     assert wrong["success"] and np.abs(replanner.problem.nlp(False).layout.unpack(wrong["step"])["u"]).max() > 0.03
 
@@ -293,9 +293,9 @@ def test_hpipms_stage_wise_step_is_the_full_qps(plan, models):
     on the stage-wise QP is the step of the full QP with the same cost Hessian, solved tightly by
     ProxQP: eliminating the next states and contact forces changes the QP's form only."""
     replanner = mpc.Replanner(plan, models["pinocchio"], horizon=10, mode="rti")
-    q, v, aim, solved = _re_plan(plan, replanner, k=5)
+    q, v, target, solved = _re_plan(plan, replanner, k=5)
     moved = np.clip(q + DQ, replanner.lower, replanner.upper)
-    numbers = replanner.problem.numbers(*replanner.inputs(moved, v + DV, aim))
+    numbers = replanner.problem.numbers(*replanner.inputs(moved, v + DV, target))
     x, rti = solved.iterate["x"], replanner.rti
     grad, g, J = rti.qp_data(x, numbers["p"], solved.iterate["lam_g"])
     g = np.array(g).ravel()

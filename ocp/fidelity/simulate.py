@@ -7,14 +7,14 @@ optional :class:`Push`: a force in the plane (N) at one link's centre of mass, o
 
 After every output step (``sample`` s, and at the push's start and end) it evaluates the task's
 path constraints that need inputs (the humanoid's feet, :class:`ocp.humanoid.FootConstraint`)
-at both ends of the step with that step's torques and push: the ground's force on the ankle
-hinge is the whole body's balance, m (a_C - g) - sum f - F_push. A margin below ``-tol`` means
-the feet would lift, slide or tip: the run stops there, and :class:`Violation` says when, which
-margin and by how much.
+at both ends of the step with that step's torques and push: the ground's force on the fixed base
+is the whole body's balance, m (a_C - g) - sum f - F_push. A margin below ``-tol`` (for the
+humanoid: the feet would lift, slide or tip) stops the run there, and :class:`Violation` says
+when, which row of which term and by how much.
 
 :func:`run` closes the loop with any controller ``u = controller(t, q, v)`` and returns a
 :class:`ocp.result.Result` of the simulated motion (its nodes are the output steps; torques,
-contact forces, hinge forces and foot margins on each step), saved and loaded like any other.
+contact forces, base reaction and constraint values on each step), saved and loaded like any other.
 """
 
 from __future__ import annotations
@@ -143,7 +143,7 @@ class Simulation:
         self.monitor, self.labels, self.lower, self.upper = self._monitor()
 
     def _monitor(self):
-        """(x, u, F_push) -> (forces 2 x P, hinge force (2), constraint values): what each step
+        """(x, u, F_push) -> (forces 2 x P, base reaction (2), constraint values): what each step
         records and checks; with the constraint rows' names and bounds."""
         model, task, nq = self.model, self.task, self.model.nq
         x, u, push = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nq), ca.SX.sym("push", 2)
@@ -159,21 +159,21 @@ class Simulation:
         a = model.forward_dynamics(q, v, tau)
         at = Point(model, q, v, ca.SX(0), a=a, u=u, forces=forces)
         at = Point(model, q, v, ca.SX(0), a=a, u=u, forces=forces, _reaction=at.base_reaction - push)  # the push too
-        rows, labels, lower, upper = [], [], [], []
+        rows, labels, lower, upper, self.rows = [], [], [], [], {}
         for term in task.constraints:
             if not term.needs_inputs:
                 continue
             values = {k: ca.DM(np.atleast_1d(np.asarray(val, dtype=float))) for k, val in term.values().items()}
             g = term.expression(at, values)
             lo, hi = term.bounds(g.numel())
+            self.rows[term.name] = slice(sum(r.numel() for r in rows), sum(r.numel() for r in rows) + g.numel())
             rows.append(g)
-            names = _margin_names(term, g.numel())
-            labels += [f"{term.name}: {n}" for n in names]
+            labels += [f"{term.name}: {n}" for n in term.row_names(g.numel())]
             lower.append(lo)
             upper.append(hi)
         g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
         f = ca.Function("monitor", [x, u, push], [forces, at.base_reaction, g], ["x", "u", "push"],
-                        ["forces", "hinge", "g"])
+                        ["forces", "base_reaction", "g"])
         bounds = [np.concatenate(b) if b else np.zeros(0) for b in (lower, upper)]
         return f, labels, *bounds
 
@@ -187,13 +187,12 @@ class Simulation:
         if worst.size and worst.max() > self.tol:
             j = int(np.argmax(worst))
             raise Violation(t, f"{self.labels[j]} violated by {worst[j]:.3g}")
-        hinge = np.array(out["hinge"]).ravel()
-        return {"forces": np.array(out["forces"]), "hinge": hinge, "g": g}
+        return {"forces": np.array(out["forces"]), "base_reaction": np.array(out["base_reaction"]).ravel(), "g": g}
 
     def step(self, t: float, x: np.ndarray, u: np.ndarray, dt: float, trace: dict) -> np.ndarray:
         """Integrate from (t, x) for ``dt`` s with torques ``u`` (N m, (nq,)) held, and append
         each output step to ``trace`` (:func:`new_trace`): its end time and state, and its
-        torques, contact forces (2 x P), hinge force (2) and constraint values at its start.
+        torques, contact forces (2 x P), base reaction (2) and constraint values at its start.
 
         Returns the state at t + dt. Raises :class:`Violation` where a margin is broken or CVODES
         fails, with the steps before it appended.
@@ -216,7 +215,7 @@ class Simulation:
                 raise Violation(a, "the integration gave a non-finite state")
             self.check(b, x_next, u, push)  # the step's end, with the step's torques and push
             for key, value in (("t", b), ("x", x_next), ("u", u), ("forces", record["forces"]),
-                               ("hinge", record["hinge"]), ("g", record["g"])):
+                               ("base_reaction", record["base_reaction"]), ("g", record["g"])):
                 trace[key].append(value)
             x = x_next
         return x
@@ -224,7 +223,7 @@ class Simulation:
 
 def new_trace(x0) -> dict:
     """An empty record of a run from state ``x0`` at t = 0 (what :meth:`Simulation.step` fills)."""
-    return {"t": [0.0], "x": [np.asarray(x0, dtype=float)], "u": [], "forces": [], "hinge": [], "g": [],
+    return {"t": [0.0], "x": [np.asarray(x0, dtype=float)], "u": [], "forces": [], "base_reaction": [], "g": [],
             "failure": None, "periods": [], "wall_time": 0.0}
 
 
@@ -233,7 +232,7 @@ def run(simulation: Simulation, x0, controller, period: float, duration: float, 
     until ``duration`` s.
 
     Returns the trace (:func:`new_trace`, as arrays): "t", "x" at the nodes, "u", "forces",
-    "hinge", "g" on each output step, "periods" (each control period's start, s), "failure"
+    "base_reaction", "g" on each output step, "periods" (each control period's start, s), "failure"
     (None or {"time", "what"}) and "wall_time" (s). The run stops at the first
     :class:`Violation` (``controller`` may raise one too: a re-plan that failed, say), keeping
     the motion up to it.
@@ -258,14 +257,6 @@ def run(simulation: Simulation, x0, controller, period: float, duration: float, 
     out["g"] = out["g"].reshape(len(out["u"]), -1)
     out.update(failure=trace["failure"], periods=trace["periods"], wall_time=time.perf_counter() - t_start)
     return out
-
-
-def _margin_names(term, size: int) -> list[str]:
-    from robot.foot import MARGINS
-
-    if type(term).__name__ == "FootConstraint" and size == len(MARGINS):
-        return list(MARGINS)
-    return [f"row {i}" for i in range(size)]
 
 
 def costs(model, task, t, q, v, u) -> dict[str, float]:
@@ -297,9 +288,9 @@ def costs(model, task, t, q, v, u) -> dict[str, float]:
 def to_result(simulation: Simulation, trace: dict, extra: dict | None = None,
               phases: list[Phase] | None = None) -> Result:
     """A :class:`Result` of a simulated run (``trace`` from :func:`run`): its nodes are the
-    output steps, its torques, contact forces, hinge forces and constraint values each step's
-    (at the step's start). It succeeds when the run broke no constraint and ends standing: every
-    joint within :data:`GOAL_TOL` of the task's goal, every rate below :data:`REST_TOL`.
+    output steps, its torques, contact forces, base reaction and constraint values each step's
+    (at the step's start). It succeeds when the run broke no constraint and reaches the task's
+    goal: every joint within :data:`GOAL_TOL` of it, every rate below :data:`REST_TOL`.
     ``extra`` is merged into ``validation`` (the re-solves of a closed loop, say)."""
     model, task = simulation.model, simulation.task
     t, X = trace["t"], trace["x"]
@@ -333,7 +324,8 @@ def to_result(simulation: Simulation, trace: dict, extra: dict | None = None,
             "max_inactive_penetration": float(max(0.0, -np.min(heights[:, others], initial=0.0))),
             "wall_time": trace["wall_time"],
         },
-        "min_foot_margin": float(np.nanmin(g)) if g.size else math.inf,
+        **{t.report: float(np.nanmin(g[:, simulation.rows[t.name]]))  # what each term reports (its smallest row)
+           for t in task.constraints if t.report and t.name in simulation.rows},
         **(extra or {}),
     }
     status = f"failed at t = {failure['time']:.3f} s: {failure['what']}" if failure else "completed"
@@ -341,11 +333,12 @@ def to_result(simulation: Simulation, trace: dict, extra: dict | None = None,
                   iterations=0, wall_time=trace["wall_time"], build_time=0.0)
     options = {"transcription": "midpoint", "contacts": "simulated", "inactive": simulation.inactive,
                "pseudo_static": False, "N": n - 1, "T": float(t[-1]), "simulated": True}
-    foot_margins = g if g.shape[1] else np.zeros((n - 1, 0))
+    constraints = {t.name: g[:, simulation.rows[t.name]] for t in task.constraints
+                   if t.report and t.name in simulation.rows}
     return Result(
         task=task.name, backend=model.backend, options=options, point_names=tuple(model.point_names),
         active=tuple(task.contacts), t=t, q=q, v=v, u=np.asarray(trace["u"]).reshape(n - 1, nq), forces=forces,
-        hinge=np.asarray(trace["hinge"]).reshape(n - 1, 2), foot_margins=foot_margins, points=points,
+        base_reaction=np.asarray(trace["base_reaction"]).reshape(n - 1, 2), points=points, constraints=constraints,
         costs=costs(model, task, t, q, v, np.asarray(trace["u"]).reshape(n - 1, nq)),
         phases=[*(phases or []), phase], validation=validation, definition=task,
         model={"name": model.name, "backend": model.backend, "nq": nq, "urdf": model.urdf}, versions=versions(),

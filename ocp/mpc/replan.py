@@ -193,17 +193,17 @@ class Replanner:
             raise simulate.Violation(t, f"the measured q_{j + 1} = {math.degrees(q[j]):.1f} deg is "
                                         f"{math.degrees(excess[j]):.1f} deg outside its bounds "
                                         f"[{math.degrees(self.lower[j]):.0f}, {math.degrees(self.upper[j]):.0f}] deg")
-        aim = self.targets(k)
-        aim["clock"] = (k / self.N, self.horizon / self.N)
-        aim["q_lower"], aim["q_upper"] = np.minimum(self.lower, q), np.maximum(self.upper, q)
+        target = self.targets(k)
+        target["clock"] = (k / self.N, self.horizon / self.N)
+        target["q_lower"], target["q_upper"] = np.minimum(self.lower, q), np.maximum(self.upper, q)
         t0 = time.perf_counter()
         fallback = None
         if self.rti is not None and self.previous is not None:
             solver = "rti"
-            u, status, iterations, success, failure, fallback = self._step(q, v, aim, k)
+            u, status, iterations, success, failure, fallback = self._step(q, v, target, k)
         else:  # Ipopt, or the RTI's first period: a converged point to iterate from
             solver = "ipopt"
-            result = self._solve(q, v, aim, k)
+            result = self._solve(q, v, target, k)
             u, status, iterations, success, failure = (result.u[0], result.status, result.iterations,
                                                        result.success, result.failure)
         elapsed = time.perf_counter() - t0
@@ -220,18 +220,18 @@ class Replanner:
             raise simulate.Violation(t, f"the re-plan failed: {failure}")
         return np.asarray(u, dtype=float)
 
-    def inputs(self, q, v, aim) -> tuple[Values, Boundary]:
+    def inputs(self, q, v, target) -> tuple[Values, Boundary]:
         """The re-plan's values and boundary: from the measured (q, v) to the period's target."""
-        boundary = Boundary(start=q, start_velocity=v, goal=aim["goal"], goal_velocity=aim["goal_velocity"],
-                            goal_node=aim["goal_node"], q_lower=aim["q_lower"], q_upper=aim["q_upper"])
-        return Values(clock=aim["clock"]), boundary
+        boundary = Boundary(start=q, start_velocity=v, goal=target["goal"], goal_velocity=target["goal_velocity"],
+                            goal_node=target["goal_node"], q_lower=target["q_lower"], q_upper=target["q_upper"])
+        return Values(clock=target["clock"]), boundary
 
-    def _step(self, q, v, aim, k):
+    def _step(self, q, v, target, k):
         """One RTI period: an SQP step from the shifted previous point, or its fallbacks if the QP
         fails; (u, status, iterations, success, failure, fallback taken or None)."""
         nlp = self.problem.nlp(False)
         point = shift(nlp, self.previous)
-        numbers = self.problem.numbers(*self.inputs(q, v, aim))
+        numbers = self.problem.numbers(*self.inputs(q, v, target))
         step = self.rti.step(point, **numbers)
         self.qp_time, self.qp_status = step["qp_time"], f"{self.rti.qpsol}: {step['status']}"
 
@@ -252,7 +252,7 @@ class Replanner:
                         self.previous = step["iterate"]
                         return torques(step["iterate"]["x"]), step["status"], qps, True, None, fallback
             elif fallback == "ipopt":
-                result = self._solve(q, v, aim, k)  # from the shifted previous point, primal and dual
+                result = self._solve(q, v, target, k)  # from the shifted previous point, primal and dual
                 if result.success:
                     return result.u[0], result.status, result.iterations, True, None, fallback
             elif fallback == "previous":
@@ -261,13 +261,14 @@ class Replanner:
         tried = f"; fallbacks {', '.join(self.fallbacks)} failed too" if self.fallbacks else ""
         return None, step["status"], qps, False, f"the RTI's QP failed ({self.qp_status}){tried}", None
 
-    def _solve(self, q, v, aim, k) -> Result:
+    def _solve(self, q, v, target, k) -> Result:
         if self.previous is None:
             guess, iterate = window(self.plan, k, self.horizon), None
             guess["q"][0], guess["v"][0] = q, v
         else:
             guess, iterate = None, shift(self.problem.nlp(False), self.previous)
-        result = self.problem.solve(*self.inputs(q, v, aim), Guess(blocks=guess, iterate=iterate), pseudo_static=False)
+        result = self.problem.solve(*self.inputs(q, v, target), Guess(blocks=guess, iterate=iterate),
+                                    pseudo_static=False)
         if result.success:
             self.previous = result.iterate
         return result

@@ -64,7 +64,7 @@ class CostCurvature:
 
     def __init__(self, nlp, damping: float):
         block = nlp.block
-        n, self.n_own = block.nx, block.n_own
+        n, self.n_stage_parameters = block.nx, block.n_stage_parameters
         index = nlp.layout.unpack(np.arange(n))
         damped = np.concatenate([index[k].ravel() for k in ("q", "v", "u")])
         self.mask = np.zeros(n)  # 1 where the damping acts
@@ -97,7 +97,7 @@ class CostCurvature:
 
     def blocks(self, x, p) -> dict[str, np.ndarray]:
         """Each stage's projected pieces, (count, nz, nz) in the order of its ``z``, by stage name."""
-        p = np.asarray(p, dtype=float)[:self.n_own]
+        p = np.asarray(p, dtype=float)[:self.n_stage_parameters]
         return {entry["stage"].name: self._projected(entry, x, p)[0] for entry in self.stages}
 
     def _projected(self, entry, x, p) -> tuple[np.ndarray, ca.DM]:
@@ -116,7 +116,7 @@ class CostCurvature:
         return out
 
     def __call__(self, x, p, damping: float | None = None) -> ca.DM:
-        p = np.asarray(p, dtype=float)[:self.n_own]
+        p = np.asarray(p, dtype=float)[:self.n_stage_parameters]
         H = self.damped if damping is None else ca.diag(ca.DM(self.diagonal(damping)))
         for entry in self.stages:
             H = H + self._projected(entry, x, p)[1]

@@ -49,7 +49,7 @@ class Model:
     q_lower, q_upper
         Joint bounds, rad (m for a prismatic joint), shape (nq,); -inf, inf for a continuous joint.
     total_mass
-        Sum of the link masses, kg.
+        Sum of the moving links' masses, kg (a fixed base's is not counted: ``com`` has none of it).
     gravity_vector
         Gravitational acceleration in the plane, m/s^2, shape (2,).
     mass_matrix ... com_acceleration

@@ -186,7 +186,8 @@ def _build(xml, points, gravity, name, source, urdf_path, params=None, limits=Tr
         point_names=points,
         q_lower=np.array([j.lower for j in spec]),
         q_upper=np.array([j.upper for j in spec]),
-        total_mass=float(sum(inertia.mass for inertia in model.inertias)),
+        # the moving bodies only, as com(q) has them: a fixed base's mass never moves (the base reaction)
+        total_mass=float(sum(inertia.mass for inertia in model.inertias[1:])),
         gravity_vector=plane_g[rows],
         mass_matrix=loaded["mass_matrix"],
         bias=loaded["bias"],

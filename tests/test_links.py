@@ -3,6 +3,7 @@ Pinocchio and the humanoid's own geometry; a push on any link of any model moves
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -168,3 +169,20 @@ def test_a_push_changes_the_generalised_momentum_by_its_impulse(urdf_models, nam
     q, v = _pushed(model, link, F, dt)
     expected = np.array(model.link_com_jacobian(np.zeros(model.nq), link)).T @ F * dt
     np.testing.assert_allclose(np.array(model.mass_matrix(np.zeros(model.nq))) @ v, expected, rtol=0.02, atol=1e-5)
+
+
+def test_held_still_the_base_carries_the_moving_bodies_weight(urdf_models, rng):
+    """The double pendulum's fixed base has a mass of its own (0.10 kg): the ground's force on
+    the base joint at rest is the weight of the moving bodies only, as numeric Pinocchio's RNEA
+    has it (the total mass once counted the base, which never moves, too)."""
+    from ocp.terms import Point
+
+    model = urdf_models["double_pendulum"]
+    ref = pin.buildModelFromUrdf(str(ROBOTS["double_pendulum"][0]))
+    assert ref.inertias[0].mass > 0.05  # the base
+    assert model.total_mass == pytest.approx(sum(i.mass for i in ref.inertias[1:]), rel=1e-12)
+    q = rng.uniform(-np.pi, np.pi, model.nq)
+    at = Point(model, q, np.zeros(model.nq), 0.0, a=np.zeros(model.nq), u=np.zeros(model.nq),
+               forces=np.zeros((2, model.n_points)))
+    np.testing.assert_allclose(np.array(ca.DM(at.base_reaction)).ravel(),
+                               -model.total_mass * np.asarray(model.gravity_vector), atol=1e-12)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import inspect
 import json
 import os
 import re
@@ -58,11 +59,11 @@ def older(tmp_path):
 
 def test_tasks_prints_the_weights_under_the_names_solve_and_sweep_take():
     from ocp.humanoid import humanoid_task
-    from ocp.sweeps import parse_grid
+    from ocp.explore.sweeps import parse_grid
 
     out = run("tasks")
     assert out.returncode == 0, out.stderr
-    lines = out.stdout.splitlines()
+    lines = out.stdout.split("\n\n")[0].splitlines()  # the built-in tasks, then the task file's keys
     assert len(lines) == 4
     for line in lines:
         name, weights = line.split()[0], line.split("; weights ")[1]
@@ -301,13 +302,13 @@ def test_figures_and_page_of_a_failed_solve_say_failed(saved, tmp_path):
 # -- interrupted: exit 130, the folder as it was -------------------------------------------------
 
 def test_ctrl_c_during_the_solve_leaves_the_folder_as_it_was(older, monkeypatch, capsys):
-    import ocp.solver
+    import ocp.strategies
     from ocp.cli import main
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(ocp.solver, "solve", interrupted)
+    monkeypatch.setattr(ocp.strategies, "solve", interrupted)
     before = snapshot(older)
     try:
         code = main(["solve", "standing_to_supine", "--quiet", "--out", str(older)])
@@ -348,3 +349,184 @@ def test_tree_size_counts_shared_subexpressions_again():
     f = ca.Function("f", [x, y], [z + ca.sin(z)])  # the example of the thesis's Figure 3.1
     assert tree_size(f) == 8  # +(+(x, y), sin(+(x, y))) written out
     assert f.n_nodes() < tree_size(f)
+
+
+# -- any robot: task files -----------------------------------------------------------------------
+
+from test_task_file import BAD, acrobot_copy, edited  # noqa: E402,F401 (acrobot_copy is a fixture)
+
+UNKNOWN = ("unknown task 'nope'; choose one of prone_to_standing, standing_to_prone, supine_to_standing, "
+           "standing_to_supine or give a .toml task file")
+
+
+def test_tasks_says_how_to_write_a_task_file():
+    import robot
+    from ocp import task_file
+
+    out = run("tasks")
+    assert out.returncode == 0, out.stderr
+    text = out.stdout.split("\n\n", 1)[1]
+    assert str(robot.EXAMPLES / "acrobot.toml") in text
+    for key in [*task_file.MODEL_KEYS, *task_file.TASK_KEYS, *task_file.SHORTHANDS]:
+        assert re.search(rf"^  {key} |\b{key} = W\b", text, re.MULTILINE), key
+
+
+@pytest.mark.parametrize("command", [["solve"], ["sweep", "--grid", "T=1"], ["mpc"]])
+def test_an_unknown_task_gets_one_message_everywhere(command, tmp_path, capsys):
+    from ocp.cli import BAD_INPUT, main
+
+    assert main([command[0], "nope", *command[1:], "--out", str(tmp_path / "out")]) == BAD_INPUT
+    assert capsys.readouterr().err == f"getup {command[0]}: error: {UNKNOWN}\n"
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("old, new, message", [case[1:] for case in BAD[:5]] + [(None, None, None)],
+                         ids=[case[0] for case in BAD[:5]] + ["backend"])
+def test_a_bad_task_file_exits_2_in_one_line_before_any_work(acrobot_copy, tmp_path, capsys, old, new, message):
+    from ocp.cli import BAD_INPUT, main
+
+    extra = []
+    if old is None:  # a URDF is Pinocchio's
+        extra, message = ["--backend", "closed_form"], "only the pinocchio backend loads, not closed_form"
+    else:
+        edited(acrobot_copy, old, new)
+    assert main(["solve", str(acrobot_copy), *extra, "--out", str(tmp_path / "out")]) == BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.startswith(f"getup solve: error: {acrobot_copy}: ") and err.count("\n") == 1, err
+    assert message.split(" {")[0] in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("grid, message", [
+    ("L_yH=1,2", "--grid L_yH: task 'acrobot_swing_up' has no cost term L_yH; its costs are L_u, L_qd"),
+    ("foot.mu=0.5", "--grid foot.mu: task 'acrobot_swing_up' has no feet (a FootConstraint) to change"),
+    ("backend=closed_form", "the sweep runs on the given model 'acrobot': its runs cannot set a backend"),
+])
+def test_a_sweep_setting_the_robot_lacks_is_named_before_it_starts(acrobot_copy, tmp_path, capsys, grid, message):
+    from ocp.cli import BAD_INPUT, main
+
+    assert main(["sweep", str(acrobot_copy), "--grid", grid, "--out", str(tmp_path / "sweep")]) == BAD_INPUT
+    assert capsys.readouterr().err == f"getup sweep: error: {message}\n"
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_a_push_on_a_link_the_robot_lacks_is_refused_before_any_work(acrobot_copy, tmp_path, capsys):
+    from ocp.cli import BAD_INPUT, main
+
+    out = tmp_path / "out"
+    assert main(["mpc", str(acrobot_copy), "--push", "nose,1,0,0.5,0.1", "--out", str(out)]) == BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.startswith("getup mpc: error: --push nose: ") and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+def test_choices_and_defaults_are_their_registries():
+    import argparse
+
+    import robot
+    from ocp import mpc
+    from ocp.cli import parser
+    from ocp.contacts import FORMULATIONS
+    from ocp.formulation import INACTIVE_POLICIES
+    from ocp.strategies import one_call
+    from ocp.transcriptions import TRANSCRIPTIONS
+
+    commands = next(a for a in parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    options = {name: {a.dest: a for a in commands[name]._actions} for name in ("solve", "mpc")}
+    for name in ("solve", "mpc"):
+        assert options[name]["backend"].choices == robot.BACKENDS
+    assert tuple(options["solve"]["transcription"].choices) == tuple(TRANSCRIPTIONS)
+    assert tuple(options["solve"]["contacts"].choices) == tuple(FORMULATIONS)
+    assert tuple(options["solve"]["inactive"].choices) == INACTIVE_POLICIES
+    assert tuple(options["mpc"]["mode"].choices) == mpc.MODES
+    assert tuple(options["mpc"]["hessian"].choices) == mpc.HESSIANS
+    solve = parser().parse_args(["solve", "t", "--out", "d"])
+    signature = {k: p.default for k, p in inspect.signature(one_call.solve).parameters.items()}
+    for name in ("backend", "contacts", "inactive", "transcription", "max_intervals", "coarse"):
+        assert getattr(solve, name) == signature[name], name
+    closed = parser().parse_args(["mpc", "t", "--out", "d"])
+    signature = {k: p.default for k, p in inspect.signature(mpc.closed_loop).parameters.items()}
+    for name in ("settle", "mode", "hessian", "damping"):
+        assert getattr(closed, name) == signature[name], name
+    assert closed.backend == robot.DEFAULT_BACKEND
+
+
+def test_coarse_none_and_its_deprecated_spelling_0(capsys):
+    from ocp.cli import parser
+
+    coarse = lambda *value: parser().parse_args(["solve", "t", "--out", "d", *value]).coarse  # noqa: E731
+    assert coarse() == "auto" and coarse("--coarse", "25") == 25 and coarse("--coarse", "none") is None
+    assert capsys.readouterr().err == ""
+    assert coarse("--coarse", "0") is None
+    assert capsys.readouterr().err == "getup: --coarse 0 is deprecated, write --coarse none\n"
+
+
+@pytest.mark.solve
+def test_solve_check_and_plot_a_task_file(acrobot_copy, tmp_path):
+    from ocp.result import Result
+
+    out, unchecked = tmp_path / "out", tmp_path / "unchecked"
+    solved = run("solve", str(acrobot_copy), "--quiet", "--out", str(out))
+    assert solved.returncode == 0, solved.stderr
+    result = Result.load(out)
+    assert result.success and result.model["name"] == "acrobot" and result.q.shape == (41, 2)
+    assert result.options["task_file"] == str(acrobot_copy.resolve())
+    assert result.options["pseudo_static"] is False  # the shoulder has no motor: D by default
+    checked = run("check", str(out), "--tol", "1")
+    assert checked.returncode == 0, checked.stderr
+    assert checked.stdout.startswith("acrobot_swing_up: interval errors: angle max")
+    (out / "filmstrip.png").unlink()
+    plotted = run("plot", str(out))
+    assert plotted.returncode == 0, plotted.stderr
+    assert (out / "filmstrip.png").read_bytes().startswith(b"\x89PNG")
+    # Without its fidelity report, plot re-integrates it on the robot rebuilt from the file.
+    assert run("solve", str(acrobot_copy), "--quiet", "--no-fidelity", "--no-figures",
+               "--out", str(unchecked)).returncode == 0
+    plotted = run("plot", str(unchecked))
+    assert plotted.returncode == 0, plotted.stderr
+    assert (unchecked / "fidelity.png").is_file()
+
+    acrobot_copy.rename(tmp_path / "moved.toml")
+    gone = (f"the Result of 'acrobot_swing_up' was solved from the task file {acrobot_copy.resolve()}, which is "
+            "not there any more: put it back to rebuild the robot\n")
+    moved = run("check", str(out))
+    assert (moved.returncode, moved.stderr) == (2, f"getup check: error: {gone}")
+    moved = run("plot", str(unchecked))
+    assert (moved.returncode, moved.stderr) == (2, f"getup plot: error: {gone}")
+    assert run("plot", str(out)).returncode == 0  # a Result with its report needs no robot to draw
+
+
+@pytest.mark.solve
+def test_sweep_a_task_file_on_its_own_robot(acrobot_copy, tmp_path):
+    from ocp.result import Result
+
+    out = tmp_path / "sweep"
+    swept = run("sweep", str(acrobot_copy), "--grid", "T=3.5,4", "--workers", "1", "--out", str(out))
+    assert swept.returncode == 0, swept.stderr
+    assert re.search(r"^wrote 2 rows to .* \(2 succeeded, 0 failed\)", swept.stdout, re.MULTILINE), swept.stdout
+    results = [Result.load(folder) for folder in (out / "runs").iterdir()]
+    assert sorted(r.t[-1] for r in results) == [3.5, 4.0]
+    for result in results:
+        assert result.success and result.model["name"] == "acrobot" and result.q.shape == (41, 2)
+        assert result.options["pseudo_static"] is False
+
+
+@pytest.mark.solve
+def test_mpc_of_a_task_file(tmp_path):
+    from ocp.result import Result
+
+    import robot
+
+    for name in ("cartpole.toml", "cartpole.urdf"):
+        shutil.copy(robot.EXAMPLES / name, tmp_path)
+    # Finite joint bounds: a re-plan starts within them, and the pole's continuous joint has none.
+    path = edited(tmp_path / "cartpole.toml", "T = 3.0", "T = 3.0\nq_lower = [-2.0, -7.0]\nq_upper = [2.0, 7.0]")
+    out = tmp_path / "out"
+    closed = run("mpc", str(path), "--N", "20", "--settle", "0.5", "--out", str(out))
+    assert closed.returncode == 0, closed.stderr
+    assert Result.load(out / "closed_loop").success  # within 2 degrees of the goal, at rest
+    plan = Result.load(out / "plan")
+    assert plan.success and plan.q.shape == (21, 2) and plan.options["task_file"] == str(path.resolve())
+    for name in ("closed_loop", "open_loop"):
+        assert Result.load(out / name).model["name"] == "cartpole"
+    assert {"tracking.png", "resolve_times.png", "animation.html"} <= set(os.listdir(out))

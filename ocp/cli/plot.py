@@ -1,0 +1,41 @@
+"""``getup plot DIR``: the figures and offline animation of a saved Result."""
+
+from __future__ import annotations
+
+import argparse
+
+from ocp.cli.common import _folder, _identity, _writing
+from ocp.storage import FIGURE_FILES, RESULT_FILES, staged
+
+
+def add_parser(sub) -> None:
+    plot = sub.add_parser("plot", help="write the figures and the offline animation of a saved Result")
+    plot.add_argument("result", type=_folder, help="folder written by `getup solve`")
+    plot.add_argument("--out", type=_folder, default=None, help="output folder (default: the Result's)")
+    plot.set_defaults(run=run, output_of=lambda args: args.out or args.result)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ocp import catalog, fidelity
+    from viz import write_outputs
+
+    out = args.out or args.result
+    result = catalog.load_result(args.result)  # a missing or corrupt Result is reported before anything is written
+    # The fidelity figure of a Result without its report re-integrates it: a task file's robot is
+    # rebuilt for that (the humanoid by viz itself).
+    unchecked = result.validation.get("fidelity") is None and catalog.TASK_FILE in result.options
+    model = catalog.model_of(result) if unchecked else None
+    into_own = _identity(out) == _identity(args.result)
+    with staged(out, replaces=FIGURE_FILES) as stage:
+        if into_own:
+            result = catalog.load_result(out)  # again, under the lock: the figures match the Result beside them
+        elif any((out / name).exists() for name in RESULT_FILES):
+            raise ValueError(f"{out} holds another saved Result, which these figures would not match; "
+                             "plot into another folder or into the Result's own")
+        if model is not None:
+            result.validation["fidelity"] = fidelity.check(result, model)
+        with _writing(stage):
+            paths = write_outputs(result, stage)
+    for path in paths:
+        print(f"wrote {out / path.name}")
+    return 0

@@ -70,30 +70,26 @@ def remember(result, spec) -> None:
         result.options[TASK_FILE] = str(Path(spec).resolve())
 
 
-def load_result(folder):
-    """A saved :class:`ocp.result.Result`, read back with the term types of the built-in tasks
-    known (``FootConstraint``, which importing ``ocp.humanoid`` registers): its task definition
-    names them."""
-    import ocp.humanoid  # noqa: F401
-    from ocp.result import Result
+def model_of(result) -> robot.Model:
+    """The robot a saved Result was solved on: rebuilt from the task file it remembers, or the
+    humanoid of its backend.
 
-    return Result.load(folder)
-
-
-def model_of(result) -> robot.Model | None:
-    """The robot a saved Result was solved on, rebuilt from the task file it remembers; None for
-    the humanoid (:mod:`ocp.fidelity` rebuilds it from the Result's backend).
-
-    Raises a ValueError when the task file is gone or now describes another robot, or when a
-    Result of another robot names no task file.
+    Raises a ValueError when the task file is gone or now describes another robot, when a Result
+    of another robot names no task file, or when the humanoid's URDF differs from the Result's.
     """
     path = result.options.get(TASK_FILE)
     if path is None:
         name = (result.model or {}).get("name", "humanoid")
-        if name != "humanoid":
-            raise ValueError(f"the Result of {result.task!r} is of robot {name!r} and names no task file to rebuild "
-                             "it from (only a Result of `getup solve FILE.toml` does)")
-        return None
+        if name != "humanoid" or result.backend not in robot.BACKENDS:
+            raise ValueError(f"the Result of {result.task!r} is of robot {name!r} (backend {result.backend!r}) and "
+                             "names no task file to rebuild it from (only a Result of `getup solve FILE.toml` does): "
+                             "pass its robot.Model as model=")
+        model = robot.humanoid(result.backend)
+        urdf = (result.model or {}).get("urdf")
+        if urdf and model.urdf and urdf != model.urdf:
+            raise ValueError(f"the Result of {result.task!r} was solved for another humanoid than "
+                             f"robot.humanoid({result.backend!r}) (its URDF differs): pass its model=")
+        return model
     if not Path(path).is_file():
         raise ValueError(f"the Result of {result.task!r} was solved from the task file {path}, which is not there "
                          "any more: put it back to rebuild the robot")
@@ -104,4 +100,4 @@ def model_of(result) -> robot.Model | None:
     return model
 
 
-__all__ = ["TASK_FILE", "is_task_file", "kind", "load_result", "model_of", "remember", "resolve"]
+__all__ = ["TASK_FILE", "is_task_file", "kind", "model_of", "remember", "resolve"]

@@ -24,6 +24,7 @@ Every error is one line, a ValueError that starts with the task file's path and 
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import MISSING
 from pathlib import Path
 
@@ -101,20 +102,8 @@ def load(path, backend: str | None = None) -> tuple[Task, robot.Model]:
     return task, model
 
 
-def _tomllib():
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10: its backport, when installed
-        try:
-            import tomli as tomllib
-        except ModuleNotFoundError:
-            raise ValueError("reading a task file needs Python 3.11 (tomllib) or, on 3.10, the tomli package") from None
-    return tomllib
-
-
 def _read(path: Path) -> dict:
     """The TOML of a task file, its keys checked (not their values)."""
-    tomllib = _tomllib()
     try:
         with open(path, "rb") as file:
             data = tomllib.load(file)

@@ -34,7 +34,7 @@ class Task:
         Intervals and horizon (s).
     q_lower, q_upper
         Joint bounds (rad, m for a prismatic joint) replacing the model's, or None to use the
-        model's (its URDF's position limits; none for a continuous joint).
+        model's (its URDF's position limits; none for a continuous joint: -inf and inf).
     u_max, v_max
         Largest |u_j| (N m or N) and |v_j| (rad/s or m/s) per joint, inf for none, replacing the
         model's (its URDF's effort and velocity limits), or None to use the model's.
@@ -77,9 +77,9 @@ class Task:
         set_("goal", vector("Task.goal", self.goal))
         if len(self.goal) != len(self.start):
             raise ValueError(f"Task.start has {len(self.start)} angles but Task.goal has {len(self.goal)}")
-        for label in ("q_lower", "q_upper"):
+        for label, unbounded in (("q_lower", -np.inf), ("q_upper", np.inf)):
             if getattr(self, label) is not None:
-                set_(label, vector(f"Task.{label}", getattr(self, label), len(self.start)))
+                set_(label, joint_limits(f"Task.{label}", getattr(self, label), len(self.start), unbounded))
         for label in ("u_max", "v_max"):
             if getattr(self, label) is not None:
                 set_(label, limits(f"Task.{label}", getattr(self, label), len(self.start)))
@@ -179,18 +179,30 @@ class Task:
         for k in ("start", "goal", "contacts", "q_lower", "q_upper", "grid", "actuated"):
             if values.get(k) is not None:
                 values[k] = tuple(values[k])
-        for k in ("u_max", "v_max"):  # strict JSON keeps "no limit" (inf) as null
-            if values.get(k) is not None:
-                values[k] = tuple(np.inf if x is None else x for x in values[k])
+        for k, unbounded in (("u_max", np.inf), ("v_max", np.inf), ("q_lower", -np.inf), ("q_upper", np.inf)):
+            if values.get(k) is not None:  # strict JSON keeps "no limit" (inf) as null
+                values[k] = tuple(unbounded if x is None else x for x in values[k])
         return cls(**values)
+
+
+def joint_limits(name: str, values, size: int, unbounded: float) -> tuple[float, ...]:
+    """``size`` joint bounds, each a number or ``unbounded`` (-inf for a lower bound, inf for
+    an upper one: a continuous joint)."""
+    given = _sequence(name, values)
+    items = vector(name, [0.0 if x == unbounded else x for x in given], size)  # the rest: finite numbers
+    return tuple(unbounded if x == unbounded else y for x, y in zip(given, items))
+
+
+def _sequence(name: str, values) -> tuple:
+    try:
+        return tuple(values)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of numbers, got {values!r}") from None
 
 
 def limits(name: str, values, size: int) -> tuple[float, ...]:
     """``size`` limits, each a number > 0 or inf (no limit)."""
-    try:
-        items = tuple(values)
-    except TypeError:
-        raise ValueError(f"{name} must be a sequence of numbers, got {values!r}") from None
+    items = _sequence(name, values)
     if len(items) != size:
         raise ValueError(f"{name} has {len(items)} entries, expected {size}")
     out = []
@@ -208,4 +220,4 @@ def check_bounds(label: str, lower: np.ndarray, upper: np.ndarray) -> None:
                          f"{upper[j]:.4g}")
 
 
-__all__ = ["Task", "check_bounds", "limits"]
+__all__ = ["Task", "check_bounds", "joint_limits", "limits"]

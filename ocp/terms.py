@@ -12,6 +12,7 @@ Adding a term is one small dataclass with :meth:`Term.parameters`, :meth:`Term.v
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass, field, fields
 from typing import ClassVar
 
@@ -74,7 +75,8 @@ class Term:
         """Errors that name what does not fit ``model``."""
 
     def to_dict(self) -> dict:
-        return {"type": type(self).__name__, **{f.name: getattr(self, f.name) for f in fields(self)}}
+        return {"type": type(self).__name__, "module": type(self).__module__,
+                **{f.name: getattr(self, f.name) for f in fields(self)}}
 
 
 class Cost(Term):
@@ -193,9 +195,21 @@ def register(cls: type) -> type:
     return cls
 
 
+#: Where the term types of files written before terms named their module live (result schema 2).
+SAVED_WITHOUT_MODULE = {"FootConstraint": "ocp.humanoid.tasks"}
+
+
 def term_from_dict(data: dict) -> Term:
+    """The term ``data`` describes (:meth:`Term.to_dict`); a type not registered yet is imported
+    from the module it names, as pickle would: a task of any application's terms loads anywhere."""
     data = dict(data)
     kind = data.pop("type", None)
+    module = data.pop("module", None) or SAVED_WITHOUT_MODULE.get(kind)
+    if kind not in TERM_TYPES and isinstance(module, str):
+        try:
+            importlib.import_module(module)  # registers its terms
+        except ImportError as err:
+            raise ValueError(f"term type {kind!r} lives in module {module!r}, which cannot be imported ({err})") from None
     if kind not in TERM_TYPES:
         raise ValueError(f"unknown term type {kind!r}; known: {', '.join(TERM_TYPES)}")
     cls = TERM_TYPES[kind]

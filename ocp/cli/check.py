@@ -17,10 +17,11 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ocp import catalog, fidelity
+    from ocp import fidelity
+    from ocp.result import Result
 
-    result = catalog.load_result(args.result)
-    report = fidelity.check(result, catalog.model_of(result))  # a task file's robot, else the humanoid
+    result = Result.load(args.result)
+    report = fidelity.check(result)  # on the robot the Result names (ocp.catalog.model_of)
     print(f"{result.task}: {fidelity.summary(report)}")
     if args.tol is not None and not report["max_angle_error"] <= args.tol:
         print(f"getup check: an interval's angle error is above {args.tol:g} rad", file=sys.stderr)

@@ -17,18 +17,17 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ocp import catalog, fidelity
+    from ocp.result import Result
     from viz import write_outputs
 
     out = args.out or args.result
-    result = catalog.load_result(args.result)  # a missing or corrupt Result is reported before anything is written
-    # The fidelity figure of a Result without its report re-integrates it: a task file's robot is
-    # rebuilt for that (the humanoid by viz itself).
-    unchecked = result.validation.get("fidelity") is None and catalog.TASK_FILE in result.options
-    model = catalog.model_of(result) if unchecked else None
+    result = Result.load(args.result)  # a missing or corrupt Result is reported before anything is written
+    # The fidelity figure of a Result without its report re-integrates it, on the robot it names.
+    model = catalog.model_of(result) if result.validation.get("fidelity") is None else None
     into_own = _identity(out) == _identity(args.result)
     with staged(out, replaces=FIGURE_FILES) as stage:
         if into_own:
-            result = catalog.load_result(out)  # again, under the lock: the figures match the Result beside them
+            result = Result.load(out)  # again, under the lock: the figures match the Result beside them
         elif any((out / name).exists() for name in RESULT_FILES):
             raise ValueError(f"{out} holds another saved Result, which these figures would not match; "
                              "plot into another folder or into the Result's own")

@@ -18,10 +18,10 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from ocp import catalog
+    from ocp.result import Result
     from viz.animation import show
 
-    result = catalog.load_result(args.result)
+    result = Result.load(args.result)
     show(result, open_browser=args.open)
     print(f"playing {result.task}; serving for {args.seconds:g} s (Ctrl-C to stop)")
     try:

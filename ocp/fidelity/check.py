@@ -42,17 +42,12 @@ DRIFT_THRESHOLD = 0.1  # rad: the open loop has left the plan when an angle is t
 _CONTROL_AT = (0.25, 0.75)  # where inside an interval the control is sampled (fractions of dt)
 
 def result_model(result, model=None):
-    """The model a Result was solved with: ``model`` if given (checked), else the humanoid."""
+    """The model a Result was solved with: ``model`` if given (checked), else the one the Result
+    names (:func:`ocp.catalog.model_of`: a built-in robot, or its task file's)."""
+    from ocp import catalog
+
     nq = result.q.shape[1]
-    if model is None:
-        if result.model.get("name", "humanoid") != "humanoid" or result.backend not in robot.BACKENDS:
-            raise ValueError(f"the Result of {result.task!r} is of robot {result.model.get('name')!r} "
-                             f"(backend {result.backend!r}): pass its robot.Model as model=")
-        model = robot.humanoid(result.backend)
-        urdf = result.model.get("urdf")
-        if urdf and model.urdf and urdf != model.urdf:
-            raise ValueError(f"the Result of {result.task!r} was solved for another humanoid than "
-                             f"robot.humanoid({result.backend!r}) (its URDF differs): pass its model=")
+    model = catalog.model_of(result) if model is None else model
     if model.nq != nq:
         raise ValueError(f"model {model.name!r} has {model.nq} joints, the Result {nq}")
     return model

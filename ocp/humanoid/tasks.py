@@ -84,7 +84,8 @@ class FootConstraint(Constraint):
         return margins(at.u[self.joint], ft, fn, p["a01"], p["a02"], p["mu"])
 
     def to_dict(self) -> dict:
-        return {"type": "FootConstraint", "foot": asdict(self.foot), "joint": self.joint, "name": self.name}
+        return {"type": "FootConstraint", "module": __name__, "foot": asdict(self.foot), "joint": self.joint,
+                "name": self.name}
 
     @classmethod
     def from_dict(cls, data: dict) -> "FootConstraint":

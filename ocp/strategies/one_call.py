@@ -56,7 +56,8 @@ def solve(
     """
     from ocp import catalog  # the humanoid's names and task files
 
-    task, model = catalog.resolve(task, backend=backend, model=model)
+    spec = task
+    task, model = catalog.resolve(spec, backend=backend, model=model)
     if N is not None:
         task_changes["N"] = N
     if task_changes:
@@ -69,14 +70,15 @@ def solve(
     if coarse is not None and (refine is not None or warm_start):
         raise ValueError("coarse starts the full dynamics from a coarse solve: it takes neither refine nor warm_start")
     if refine is not None:
-        return refined(problem, refine, values, pseudo_static=pseudo_static, warm_start=warm_start,
-                       max_intervals=max_intervals, log=print if verbose else None)
-    if coarse is not None:
+        result = refined(problem, refine, values, pseudo_static=pseudo_static, warm_start=warm_start,
+                         max_intervals=max_intervals, log=print if verbose else None)
+    elif coarse is not None:
         result = coarse_start(problem, coarse, values, pseudo_static=pseudo_static)
     else:
         result = problem.solve(values, pseudo_static=pseudo_static, warm_start=warm_start)
-    if fidelity:
+    if fidelity and refine is None:  # refinement checked its last round already
         result.validation["fidelity"] = checking.check(result, model)
+    catalog.remember(result, spec)  # a task file's Result rebuilds its robot from it
     return result
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import atexit
 import errno
-import fcntl
 import hashlib
 import os
 import platform
@@ -25,6 +24,7 @@ import warnings
 from pathlib import Path
 
 import casadi as ca
+from filelock import FileLock
 
 # Bump when anything that shapes the library but is not hashed changes (codegen options, layout).
 SCHEMA = 1
@@ -156,14 +156,11 @@ def _build(root: Path, key: str, compiled, flags, log) -> Path:
     library = folder / LIBRARY
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        lock = open(folder / LOCK, "a")
+        lock = FileLock(folder / LOCK)
+        lock.acquire()  # concurrent builds of one key wait here, then find the library the first one made
     except OSError as e:
         raise _Unusable(f"{e.strerror}: {e.filename}") from None
-    with lock:
-        try:  # concurrent builds of one key wait here, then find the library the first one made
-            fcntl.flock(lock, fcntl.LOCK_EX)
-        except OSError:
-            pass  # a filesystem without locks: the unique staging names and renames still suffice
+    try:
         if library.is_file() and _verify(library, key) is None and _open(library, compiled)[0] is not None:
             return library  # built by another process while we waited
         try:
@@ -178,6 +175,8 @@ def _build(root: Path, key: str, compiled, flags, log) -> Path:
             (staging / CHECKSUM).replace(folder / CHECKSUM)
         finally:
             shutil.rmtree(staging, ignore_errors=True)  # partial C, objects and libraries
+    finally:
+        lock.release()
     return library
 
 

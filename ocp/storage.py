@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
-import fcntl
 import json
 import math
 import os
@@ -21,6 +20,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from filelock import FileLock, Timeout
 
 RESULT_FILES = frozenset({"result.npz", "result.json"})
 # The names viz writes (viz.figures.FIGURES and the page); listed here so that storage needs no
@@ -50,14 +50,15 @@ class OutputError(OSError):
 
 # -- JSON ----------------------------------------------------------------------------------------
 
-def _plain(obj):
-    """``obj`` with numpy types as Python ones, tuples as lists and non-finite floats as None."""
+def plain(obj):
+    """``obj`` with numpy types as Python ones, tuples as lists and non-finite floats as None: what
+    strict JSON can hold."""
     if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
+        return {str(k): plain(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
+        return [plain(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
+        return plain(obj.tolist())
     if isinstance(obj, np.generic):
         obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
@@ -69,7 +70,7 @@ def _plain(obj):
 
 def dumps_json(obj) -> str:
     """Strict JSON text of ``obj`` (non-finite floats as null; numpy scalars and arrays allowed)."""
-    return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"
+    return json.dumps(plain(obj), indent=2, allow_nan=False) + "\n"
 
 
 def write_json(path, obj) -> Path:
@@ -184,40 +185,42 @@ def _check_writable(target: Path, shown) -> None:
         raise OutputError.from_oserror(shown, err) from err
 
 
-def _lock(target: Path, shown) -> tuple[int, Path]:
-    """An exclusive flock on ``.<name>.lock`` beside the target, or an OutputError naming its holder."""
+def _lock(target: Path, shown) -> FileLock:
+    """An exclusive lock on ``.<name>.lock`` beside the target holding this process's pid, or an
+    OutputError naming the holder's."""
     path = target.with_name(f".{target.name}.lock")
-    while True:
+
+    def write_pid(fd: int) -> None:
         try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-        except OSError as err:  # the parent is not writable: found before any work is done
-            raise _in_parent(shown, target, err) from err
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
-            os.close(fd)
-            raise OutputError(errno.EBUSY, f"{shown} is being written by another process (pid {pid})") from None
-        # The previous holder unlinks the file when done; if it did so after our open, we hold a
-        # lock on a file nobody else will see: start again on the current one.
-        with contextlib.suppress(FileNotFoundError):
-            if os.path.samestat(os.stat(path), os.fstat(fd)):
-                break
-        os.close(fd)
+            os.ftruncate(fd, 0)  # a killed holder's pid may still be there
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError as err:  # a full disk: refused before any work, and no empty lock file left
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+            raise OutputError.from_oserror(shown, err) from err
+
+    lock = FileLock(path, blocking=False, on_acquired=write_pid)
     try:
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-    except OSError as err:  # a full disk: refused before any work, and no empty lock file left
-        _unlock((fd, path))
-        raise OutputError.from_oserror(shown, err) from err
-    return fd, path
+        lock.acquire()
+    except OutputError:
+        raise
+    except Timeout:
+        try:
+            pid = path.read_text(errors="replace").strip() or "unknown"
+        except OSError:  # released and removed since
+            pid = "unknown"
+        raise OutputError(errno.EBUSY, f"{shown} is being written by another process (pid {pid})") from None
+    except OSError as err:  # the parent is not writable: found before any work is done
+        raise _in_parent(shown, target, err) from err
+    return lock
 
 
-def _unlock(lock: tuple[int, Path]) -> None:
-    fd, path = lock
+def _unlock(lock: FileLock) -> None:
+    # Removed while still held: a process that opened it meanwhile finds it unlinked once it gets the
+    # lock, and filelock then takes the new file (so no two holders, and no lock file left behind).
     with contextlib.suppress(OSError):
-        os.unlink(path)  # while still locked, so that no one can lock it in between (see _lock)
-    os.close(fd)
+        os.unlink(lock.lock_file)
+    lock.release()
 
 
 def _stage_prefix(name: str) -> str:
@@ -327,5 +330,5 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-__all__ = ["FIGURE_FILES", "OUTPUT_FILES", "RESULT_FILES", "OutputError", "dumps_json", "staged",
+__all__ = ["FIGURE_FILES", "OUTPUT_FILES", "RESULT_FILES", "OutputError", "dumps_json", "plain", "staged",
            "write_atomic", "write_json"]

@@ -245,10 +245,12 @@ def test_no_usable_cache_at_all(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("lock", [True, False])
 def test_concurrent_compiles_of_one_key(cache, lock):
-    """Four processes start compiling one key at once; without the lock their renames interleave."""
+    """Four processes start compiling one key at once: with the lock one compiles and the others
+    load its library; without it their renames interleave, and still every one loads a whole library."""
     script = (f"import time; time.sleep(max(0.0, {__import__('time').time() + 1.0} - time.time()))\n"
-              + ("" if lock else "codegen.fcntl = type('nolock', (), {'flock': staticmethod(lambda *a: None), 'LOCK_EX': 2})\n")
-              + COMPILE_AND_CHECK)
+              + ("" if lock else "codegen.FileLock = type('NoLock', (), {'__init__': lambda self, path: None,\n"
+                                 "    'acquire': lambda self: None, 'release': lambda self: None})\n")
+              + "check(codegen.compile_functions(functions(), log=print), functions()); print('ok')")
     prelude = (f"import sys; sys.path[:0] = [{str(HERE)!r}, {str(ROOT)!r}]\n"
                "from test_codegen import functions, check\nfrom ocp import codegen\n")
     env = {**os.environ, "GETUP_CACHE": str(cache)}
@@ -256,7 +258,9 @@ def test_concurrent_compiles_of_one_key(cache, lock):
                               text=True, env=env) for _ in range(4)]
     results = [p.communicate(timeout=120) + (p.returncode,) for p in procs]
     for out, err, code in results:
-        assert code == 0 and out.strip() == "ok" and err == "", err
+        assert code == 0 and out.splitlines()[-1] == "ok" and err == "", err
+    compiles = sum(out.startswith("compiling NLP derivatives") for out, _, _ in results)
+    assert compiles == 1 if lock else compiles >= 1
     done = run(COMPILE_AND_CHECK, {}, cache)  # the published library and checksum agree
     assert done.returncode == 0 and done.stderr == ""
     assert not list(library(cache).parent.glob(".staging-*"))

@@ -178,6 +178,7 @@ def test_nested_staging_as_result_save_will_do(old):
 
 
 def test_a_second_writer_is_refused_and_told_the_pid(old):
+    (old.parent / ".out.lock").write_text("123456789\n")  # left by a killed holder with a longer pid
     holder = child("""
         import time
         with storage.staged(sys.argv[1]) as stage:
@@ -195,6 +196,7 @@ def test_a_second_writer_is_refused_and_told_the_pid(old):
     with staged(old) as stage:  # the kernel dropped the dead holder's lock
         (stage / "result.json").write_text("new")
     assert (old / "result.json").read_text() == "new"
+    assert sorted(os.listdir(old.parent)) == ["out"]  # and its lock file went with this writer's
 
 
 def test_the_same_process_cannot_stage_one_folder_twice(old):

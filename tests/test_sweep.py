@@ -6,6 +6,8 @@ separately started ``dask scheduler`` + ``dask worker`` pair addressed by ``--sc
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import os
 import signal
@@ -16,6 +18,7 @@ import time
 
 import casadi as ca
 import numpy as np
+import pandas as pd
 import pytest
 
 import ocp
@@ -26,6 +29,7 @@ from ocp.explore.pareto import lower_hull, non_dominated, pareto, supported
 from ocp.humanoid import humanoid_task
 from ocp.problem import Problem
 from ocp.result import Result
+from ocp.storage import OutputError
 
 N = 16  # small enough for seconds per run, large enough to converge like N = 100
 
@@ -56,27 +60,90 @@ def test_run_ids_are_stable_and_distinct():
     assert a != sw.run_id("prone_to_standing", {"kappa": 3e4, "N": 20})
 
 
-def test_table_round_trips(tmp_path):
-    rows = [{"run": "a", "success": True, "cost": 1.5, "weights": {"L_qd": 2.0}},
-            {"run": "b", "success": False, "status": "error: ValueError: x"}]
-    path = tmp_path / "runs.csv"
-    path.write_text(sw.table_text(rows))
-    back = sw.read_table(path)
-    assert back[0] == {"run": "a", "success": True, "cost": 1.5, "weights": {"L_qd": 2.0}}
-    assert back[1] == {"run": "b", "success": False, "status": "error: ValueError: x"}
+ROWS = [  # as a sweep writes them: a converged run, a failed one, a run that raised
+    {"run": "a", "index": 0, "N": 20, "kappa": 3e4, "success": True, "iterations": 41, "phases": "20+21", "ok": True,
+     "weights": {"L_qd": 2.0, "L_u": [1.0, 2.0]}, "perturb": {"seed": [0, 1], "scale": 0.3}, "eps": [1.5, 2.5],
+     "status": "Solve_Succeeded", "failure": None, "result": "runs/a"},
+    {"run": "b", "index": 1, "N": 30, "kappa": 5e4, "success": False, "iterations": 3, "phases": "3", "ok": False,
+     "weights": {"L_yH": 10.0}, "eps": [], "status": "Maximum_Iterations_Exceeded", "failure": "iteration limit",
+     "result": "runs/b"},
+    {"run": "c", "index": 2, "N": 30, "kappa": 5e4, "success": False, "status": "error: ValueError: x", "result": ""},
+]
 
 
-def test_progress_counts_done_and_failed_and_gives_an_eta():
-    import io
+def test_the_table_keeps_its_types(tmp_path):
+    path = tmp_path / sw.TABLE
+    path.write_bytes(sw.table_bytes(ROWS))
+    table = sw.read_table(path)
+    assert list(table.columns) == list(dict.fromkeys(k for r in ROWS for k in r))
+    assert [str(table[k].dtype) for k in ("index", "N", "iterations", "kappa", "success", "ok", "run")] == [
+        "int64[pyarrow]", "int64[pyarrow]", "int64[pyarrow]", "double[pyarrow]", "bool[pyarrow]", "bool[pyarrow]",
+        "string[pyarrow]"]
+    assert table["iterations"].tolist()[:2] == [41, 3] and table["iterations"].isna().tolist() == [False, False, True]
+    assert table["success"].tolist() == [True, False, False] and table["phases"].tolist()[:2] == ["20+21", "3"]
+    assert table["eps"].tolist()[:2] == [[1.5, 2.5], []]  # a list column, lists again
+    # Mappings come back as they were written, without each other's keys.
+    assert table["weights"].tolist() == [ROWS[0]["weights"], ROWS[1]["weights"], None]
+    assert table["perturb"].tolist() == [ROWS[0]["perturb"], None, None]
+    records = table.to_dict("records")
+    for row, back in zip(ROWS, records):
+        assert {k: v for k, v in back.items() if v is not None and v is not pd.NA} == {
+            k: v for k, v in row.items() if v is not None}
 
+
+def test_a_column_of_mixed_kinds_is_kept_as_json(tmp_path):
+    """A setting that is a number in one run and a list in another has no Arrow type: it is JSON."""
+    rows = [{"run": "a", "L_u": 2.0}, {"run": "b", "L_u": [1.0, 2.0]}]
+    path = tmp_path / sw.TABLE
+    path.write_bytes(sw.table_bytes(rows))
+    assert sw.read_table(path)["L_u"].tolist() == [2.0, [1.0, 2.0]]
+
+
+def test_the_csv_export_has_the_same_rows(tmp_path):
+    (tmp_path / sw.TABLE).write_bytes(sw.table_bytes(ROWS))
+    path = sw.export_csv(tmp_path)
+    assert path == tmp_path / "runs.csv"
+    table = sw.read_table(tmp_path / sw.TABLE)
+    with open(path, newline="") as f:
+        cells = list(csv.DictReader(f))  # the text as written
+    assert list(cells[0]) == list(table.columns) and len(cells) == len(table) == 3
+    assert [c["run"] for c in cells] == ["a", "b", "c"]
+    assert [float(c["kappa"]) for c in cells] == table["kappa"].tolist()
+    assert [c["iterations"] for c in cells] == ["41", "3", ""]  # an int stays an int, a missing value is empty
+    assert [c["success"] for c in cells] == ["True", "False", "False"]
+    for name in ("weights", "perturb", "eps"):  # mappings and lists as JSON
+        assert [json.loads(c[name]) if c[name] else None for c in cells] == [r.get(name) for r in ROWS]
+    assert sw.export_csv(tmp_path, to=tmp_path / "elsewhere.csv").read_text() == path.read_text()
+
+
+def test_the_progress_bar_counts_finished_and_failed_runs_and_gives_an_eta():
+    ids = ["a", "b", "c", "d"]
+    rows = {"a": {"success": True}}  # finished before a resume
     stream = io.StringIO()
-    bar = sw.Progress(4, stream=stream)
-    bar.update(True)
-    bar.update(False)
-    assert "2/4 runs (1 ok, 1 failed) ETA" in bar.line()
-    bar.update(True)
-    bar.update(True)
-    assert "4/4 runs (3 ok, 1 failed) took" in stream.getvalue().splitlines()[-1]
+    with sw.progress_bar(ids, rows, file=stream) as bar:
+        for rid, success in (("b", False), ("c", True)):
+            rows[rid] = {"success": success}
+            sw.advance(bar, ids, rows)
+        bar.refresh()  # tqdm redraws at most every 0.1 s
+        assert "3/4 [" in stream.getvalue() and "2 ok, 1 failed]" in stream.getvalue()
+        rows["d"] = {"success": True}
+        sw.advance(bar, ids, rows)
+    last = stream.getvalue().split("\r")[-1]
+    assert "4/4 [" in last and "<00:00" in last and "3 ok, 1 failed]" in last
+    quiet = io.StringIO()
+    with sw.progress_bar(ids, {}, enabled=False, file=quiet) as bar:
+        sw.advance(bar, ids, {"a": {"success": True}})
+    assert quiet.getvalue() == ""
+
+
+def test_a_second_sweep_into_one_folder_is_refused(tmp_path):
+    first = sw.SweepDir(tmp_path / "s", {"runs": []}, resume=False)
+    try:
+        with pytest.raises(OutputError, match=rf"^{tmp_path / 's'}: another getup sweep is writing it$"):
+            sw.SweepDir(tmp_path / "s", {"runs": []}, resume=False)
+    finally:
+        first.close()
+    sw.SweepDir(tmp_path / "s", {"runs": []}, resume=False).close()  # free again
 
 
 def test_non_dominated_filtering_and_the_convex_hull():
@@ -202,8 +269,9 @@ def test_failed_runs_are_rows_with_their_status_and_result(local_sweep):
     failed = [r for r in rows if r["max_iter"] == 3]
     assert len(failed) == 4 and not any(r["success"] for r in failed)
     assert {r["status"] for r in failed} == {"Maximum_Iterations_Exceeded"}
-    table = sw.read_table(out / "runs.csv")
-    assert [r["run"] for r in table] == [r["run"] for r in rows]
+    table = sw.read_table(out / sw.TABLE)
+    assert table["run"].tolist() == [r["run"] for r in rows]
+    assert table["success"].tolist() == [r["success"] for r in rows]
     for r in rows:  # every Result saved beside its row
         assert (out / r["result"] / "result.npz").is_file()
         assert json.loads((out / "runs" / r["run"] / "row.json").read_text())["run"] == r["run"]
@@ -238,13 +306,14 @@ def test_a_killed_sweep_resumes_losing_and_repeating_nothing(tmp_path):
         proc.wait()
     finished = {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/row.json")}
     assert 2 <= len(finished) < 8, "kill the sweep while it runs"
-    assert len(sw.read_table(out / "runs.csv")) <= len(finished)  # the table never names an unfinished run
+    table = sw.read_table(out / sw.TABLE)  # whole (written atomically), and never names an unfinished run
+    assert set(table.get("run", [])) <= set(finished)  # (a table of no rows has no columns)
     done = cli(*args, "--resume")
     assert done.returncode == 0, done.stderr
     assert f"{len(finished)} of 8 runs have finished" in done.stderr
-    rows = sw.read_table(out / "runs.csv")
-    assert sorted(r["L_qd"] for r in rows) == [10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0]
-    assert all(r["success"] for r in rows)
+    rows = sw.read_table(out / sw.TABLE)
+    assert sorted(rows["L_qd"]) == [10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0]
+    assert rows["success"].all()
     # What finished before the kill was not solved again.
     assert finished == {k: (out / "runs" / k / "row.json").stat().st_mtime_ns for k in finished}
 
@@ -267,9 +336,9 @@ def test_a_separate_scheduler_and_worker_run_the_sweep(tmp_path):
         out = cli("sweep", "standing_to_supine", "--grid", "kappa=3e4,5e4", "--grid", f"N={N}",
                   "--scheduler", address, "--out", str(tmp_path / "remote"))
         assert out.returncode == 0, out.stderr
-        rows = sw.read_table(tmp_path / "remote" / "runs.csv")
-        assert [r["kappa"] for r in rows] == [3e4, 5e4] and all(r["success"] for r in rows)
-        assert {r["worker"] for r in rows} != {"local"}  # solved on the separate worker
+        rows = sw.read_table(tmp_path / "remote" / sw.TABLE)
+        assert rows["kappa"].tolist() == [3e4, 5e4] and rows["success"].all()
+        assert set(rows["worker"]) != {"local"}  # solved on the separate worker
     finally:
         for p in reversed(procs):
             os.killpg(p.pid, signal.SIGTERM)

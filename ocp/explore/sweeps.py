@@ -12,7 +12,8 @@ The client writes, as runs complete:
 - ``DIR/runs/<id>/result.npz, result.json``: each run's Result (failed solves too);
 - ``DIR/runs/<id>/row.json``: its row, written after its Result, so a row on disk means the run
   is finished (a run that raised is a row with ``status = "error: ..."`` and no Result);
-- ``DIR/runs.csv``: every finished row, rewritten atomically after each one;
+- ``DIR/runs.parquet``: every finished row (the run table, typed columns: :func:`read_table`),
+  rewritten atomically after each one; :func:`export_csv` writes it as ``DIR/runs.csv``;
 - ``DIR/sweep.json``: the task and the planned runs, so that ``resume=True`` checks it continues
   the same sweep and skips every run that has a row.
 
@@ -23,9 +24,7 @@ killed one loses only the runs that were being solved.
 from __future__ import annotations
 
 import contextlib
-import csv
 import errno
-import fcntl
 import hashlib
 import io
 import itertools
@@ -40,9 +39,11 @@ from pathlib import Path
 
 import numpy as np
 from cachetools import LRUCache
+from filelock import FileLock, Timeout
+from tqdm import tqdm
 
 import robot
-from ocp.storage import OutputError, dumps_json, write_atomic, write_json
+from ocp.storage import OutputError, dumps_json, plain, write_atomic, write_json
 from ocp.transcriptions import TRANSCRIPTIONS
 
 CONTACT = ("F0", "kappa", "mu", "xdot_ref")  # robot.contact.ContactModel's parameters
@@ -275,50 +276,8 @@ def _worker_name() -> str:
 
 # -- the client ----------------------------------------------------------------------------------
 
-class Progress:
-    """A progress bar on stderr: done and failed counts, and the time left at this sweep's rate."""
-
-    def __init__(self, total: int, finished: int = 0, failed: int = 0, stream=None, width: int = 30):
-        self.total, self.done, self.failed = total, finished, failed
-        self.start_done, self.t0 = finished, time.perf_counter()
-        self.stream = stream if stream is not None else sys.stderr
-        self.width, self.tty = width, bool(getattr(self.stream, "isatty", lambda: False)())
-        self.last = 0.0
-
-    def update(self, success: bool | None = None) -> None:
-        if success is not None:
-            self.done += 1
-            self.failed += not success
-        now = time.perf_counter()
-        last = self.done >= self.total
-        if not self.tty and not last and now - self.last < 5.0 and success is not None:
-            return  # a log file gets a line every 5 s and the last one
-        self.last = now
-        self.stream.write(("\r" if self.tty else "") + self.line() + ("\n" if last or not self.tty else ""))
-        self.stream.flush()
-
-    def line(self) -> str:
-        fraction = self.done / self.total if self.total else 1.0
-        filled = int(round(self.width * fraction))
-        rate_done = self.done - self.start_done
-        elapsed = time.perf_counter() - self.t0
-        if self.done >= self.total:
-            eta = f"took {_clock(elapsed)}"
-        elif rate_done:
-            eta = f"ETA {_clock(elapsed / rate_done * (self.total - self.done))}"
-        else:
-            eta = "ETA --:--"
-        return (f"[{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} runs "
-                f"({self.done - self.failed} ok, {self.failed} failed) {eta}")
-
-
-def _clock(seconds: float) -> str:
-    seconds = int(round(seconds))
-    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
-
-
 @contextlib.contextmanager
-def cluster(scheduler: str | None = None, workers: int | None = None, timeout: float = 10.0):
+def dask_client(scheduler: str | None = None, workers: int | None = None, timeout: float = 10.0):
     """A Dask client: to the scheduler at ``scheduler``, or to a new LocalCluster with ``workers``
     single-threaded worker processes (default: one per core). Errors name an unreachable
     scheduler and one without workers."""
@@ -353,6 +312,108 @@ def cluster(scheduler: str | None = None, workers: int | None = None, timeout: f
             local.close()
 
 
+def progress_bar(ids: list[str], rows: dict, enabled: bool = True, file=None) -> tqdm:
+    """A tqdm bar on stderr over a sweep's runs ``ids``, starting from those finished in ``rows``
+    (by id): runs done of all, ok and failed counts, elapsed time and the time left."""
+    return tqdm(total=len(ids), initial=sum(i in rows for i in ids), unit="run", desc="sweep",
+                postfix=_tally(ids, rows), file=file if file is not None else sys.stderr, disable=not enabled)
+
+
+def advance(bar: tqdm, ids: list[str], rows: dict) -> None:
+    """One more run of ``ids`` has its row in ``rows``."""
+    bar.set_postfix_str(_tally(ids, rows), refresh=False)
+    bar.update()
+
+
+def _tally(ids, rows) -> str:
+    done = [rows[i] for i in ids if i in rows]
+    failed = sum(not r.get("success") for r in done)
+    return f"{len(done) - failed} ok, {failed} failed"
+
+
+# -- the run table -------------------------------------------------------------------------------
+
+TABLE = "runs.parquet"
+_JSON = {b"encoding": b"json"}  # the field metadata of a column stored as JSON text
+
+
+def to_arrow(rows: list[dict]):
+    """The rows as a :class:`pyarrow.Table`: their union of columns in order of first appearance,
+    a value a row lacks as null.
+
+    Arrow types each column from all its values (int, float, bool, string, lists of them). A
+    column of mappings (``weights``, ``budgets``, ``perturb``) or of mixed kinds is JSON text
+    instead, marked in its field's metadata: Arrow's structs would give every mapping the keys of
+    all the others, and mixed kinds have no type.
+    """
+    import pyarrow as pa
+
+    fields, arrays = [], []
+    for name in dict.fromkeys(k for row in rows for k in row):
+        values = [row.get(name) for row in rows]
+        try:
+            array = pa.array(values)
+        except (pa.ArrowInvalid, pa.ArrowTypeError):
+            array = None
+        if array is None or _holds_struct(array.type):
+            array = pa.array([None if v is None else json.dumps(plain(v)) for v in values], pa.string())
+            fields.append(pa.field(name, pa.string(), metadata=_JSON))
+        else:
+            fields.append(pa.field(name, array.type))
+        arrays.append(array)
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+
+
+def _holds_struct(kind) -> bool:
+    import pyarrow as pa
+
+    if pa.types.is_struct(kind):
+        return True
+    return pa.types.is_list(kind) and _holds_struct(kind.value_type)
+
+
+def table_bytes(rows: list[dict]) -> bytes:
+    """The rows as a Parquet file (:func:`to_arrow`)."""
+    import pyarrow.parquet as pq
+
+    buffer = io.BytesIO()
+    pq.write_table(to_arrow(rows), buffer)
+    return buffer.getvalue()
+
+
+def read_table(path):
+    """A run table (``runs.parquet``) as a :class:`pandas.DataFrame`, one row per finished run.
+
+    Its columns keep the types they were written with (pandas' Arrow dtypes): an int column
+    stays int and a bool column bool, a missing value is ``<NA>``, a list is a list, and the
+    JSON columns (:func:`to_arrow`) are decoded to their dicts and lists.
+    """
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    frame = table.to_pandas(types_mapper=pd.ArrowDtype)
+    for field in table.schema:
+        if field.metadata == _JSON:
+            frame[field.name] = [None if v is None else json.loads(v) for v in table[field.name].to_pylist()]
+    return frame
+
+
+def export_csv(out, to=None) -> Path:
+    """Write the run table of the sweep in ``out`` as CSV, atomically, to ``to`` (default
+    ``out/runs.csv``); lists and mappings as JSON, a missing value an empty cell. Returns its path."""
+    import pandas as pd
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(Path(out) / TABLE)
+    frame = table.to_pandas(types_mapper=pd.ArrowDtype)
+    for field in table.schema:
+        if pa.types.is_list(field.type):
+            frame[field.name] = [None if v is None else json.dumps(v) for v in table[field.name].to_pylist()]
+    return write_atomic(Path(to) if to is not None else Path(out) / "runs.csv", frame.to_csv(index=False))
+
+
 class SweepDir:
     """The output folder of a sweep, locked against a second sweep writing it."""
 
@@ -360,16 +421,14 @@ class SweepDir:
         self.out = Path(out)
         if self.out.exists() and not self.out.is_dir():
             raise OutputError(errno.ENOTDIR, f"{self.out}: a file is in the way")
+        self._lock = FileLock(self.out / ".sweep.lock", blocking=False)
         try:
             self.out.mkdir(parents=True, exist_ok=True)
-            self._lock = os.open(self.out / ".sweep.lock", os.O_RDWR | os.O_CREAT, 0o666)
+            self._lock.acquire()
+        except Timeout:
+            raise OutputError(errno.EBUSY, f"{self.out}: another getup sweep is writing it") from None
         except OSError as err:
             raise OutputError.from_oserror(self.out, err) from None
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(self._lock)
-            raise OutputError(errno.EBUSY, f"{self.out}: another getup sweep is writing it") from None
         try:
             self._check(plan, resume)
         except BaseException:
@@ -387,7 +446,7 @@ class SweepDir:
                 raise ValueError(f"{self.out} holds another sweep (its task or runs differ from these): "
                                  "choose another --out to run this one")
         else:
-            if (self.out / "runs").exists() or (self.out / "runs.csv").exists():
+            if any((self.out / name).exists() for name in ("runs", TABLE, "runs.csv")):
                 raise ValueError(f"{self.out} holds runs without sweep.json: choose another --out")
             self.plan = plan
 
@@ -422,42 +481,10 @@ class SweepDir:
         write_json(folder / "row.json", row)  # last: a row on disk means the run is finished
 
     def write_table(self, rows: list[dict]) -> Path:
-        return write_atomic(self.out / "runs.csv", table_text(rows))
+        return write_atomic(self.out / TABLE, table_bytes(rows))
 
     def close(self) -> None:
-        with contextlib.suppress(OSError):
-            os.close(self._lock)
-
-
-def table_text(rows: list[dict]) -> str:
-    """CSV of rows (their union of columns, in order of first appearance; dicts and lists as JSON)."""
-    columns = list(dict.fromkeys(k for row in rows for k in row))
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in row.items()})
-    return buffer.getvalue()
-
-
-def read_table(path) -> list[dict]:
-    """The rows of a runs.csv, numbers as floats, True/False as bools, empty cells left out."""
-    rows = []
-    with open(path, newline="") as f:
-        for raw in csv.DictReader(f):
-            row = {}
-            for k, v in raw.items():
-                if v == "":
-                    continue
-                if v in ("True", "False"):
-                    row[k] = v == "True"
-                    continue
-                try:
-                    row[k] = float(v) if k not in ("run", "status", "failure", "phases", "worker", "result") else v
-                except ValueError:
-                    row[k] = json.loads(v) if v[:1] in "[{" else v
-            rows.append(row)
-    return rows
+        self._lock.release()
 
 
 def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = None, base: dict | None = None,
@@ -537,7 +564,6 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
     try:
         rows = folder.finished()
         todo = [(i, s) for i, s in zip(ids, settings) if i not in rows]
-        bar = Progress(len(ids), len(ids) - len(todo), sum(not r.get("success") for i, r in rows.items() if i in ids))
         if progress and len(todo) < len(ids):
             print(f"resuming {out}: {len(ids) - len(todo)} of {len(ids)} runs have finished", file=sys.stderr)
         ordered = lambda: [rows[i] for i in ids if i in rows]  # noqa: E731
@@ -545,18 +571,17 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
             folder.start()
             folder.write_table(ordered())
         else:
-            with (contextlib.nullcontext(client) if client is not None else cluster(scheduler, workers)) as dask:
+            with (contextlib.nullcontext(client) if client is not None else dask_client(scheduler, workers)) as dask:
                 folder.start()  # only now: a sweep that cannot start leaves no plan behind
                 folder.write_table(ordered())
-                if progress:
-                    bar.update()
-                _run_all(dask, task, todo, folder, rows, ids, bar if progress else None, ordered, model)
+                with progress_bar(ids, rows, enabled=progress) as bar:
+                    _run_all(dask, task, todo, folder, rows, ids, bar, ordered, model)
         return ordered()
     finally:
         folder.close()
 
 
-def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar, ordered, model=None) -> None:
+def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar: tqdm, ordered, model=None) -> None:
     from distributed import as_completed
 
     from ocp.result import Result
@@ -581,13 +606,13 @@ def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar, o
             folder.record(rid, row, result)
             rows[rid] = row
             folder.write_table(ordered())
-            if bar:
-                bar.update(bool(row.get("success")))
+            advance(bar, ids, rows)
     except BaseException:
         for future in futures:
             future.cancel()
         raise
 
 
-__all__ = ["CHOICES", "GRID_NAMES", "Progress", "check_grid", "cluster", "combinations", "describe", "execute",
-           "parse_grid", "perturbed_guess", "read_table", "run_id", "sweep", "table_text"]
+__all__ = ["CHOICES", "GRID_NAMES", "TABLE", "advance", "check_grid", "combinations", "dask_client", "describe",
+           "execute", "export_csv", "parse_grid", "perturbed_guess", "progress_bar", "read_table", "run_id", "sweep",
+           "table_bytes", "to_arrow"]

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+from cachetools import LRUCache
 
 from robot.contact import ContactModel
 
 MAX_NUM_STEPS = 200_000  # CVODES steps per interval before it gives up
 
-_INTEGRATORS: dict[tuple, Integrator] = {}
+# The most recent integrators, keyed by id(model): each holds its model, so no id is reused while cached.
+_INTEGRATORS: LRUCache = LRUCache(maxsize=32)
 
 
 class Integrator:

@@ -21,7 +21,7 @@ import time
 from datetime import date
 from pathlib import Path
 
-from ocp.sweeps import sweep
+from ocp.explore.sweeps import sweep
 
 sys.path.insert(0, os.path.dirname(__file__))
 from sections import machine, write_section  # noqa: E402

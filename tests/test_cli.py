@@ -519,8 +519,7 @@ def test_mpc_of_a_task_file(tmp_path):
 
     for name in ("cartpole.toml", "cartpole.urdf"):
         shutil.copy(robot.EXAMPLES / name, tmp_path)
-    # Finite joint bounds: a re-plan starts within them, and the pole's continuous joint has none.
-    path = edited(tmp_path / "cartpole.toml", "T = 3.0", "T = 3.0\nq_lower = [-2.0, -7.0]\nq_upper = [2.0, 7.0]")
+    path = tmp_path / "cartpole.toml"  # the pole's joint is continuous: no bounds, which each re-plan keeps
     out = tmp_path / "out"
     closed = run("mpc", str(path), "--N", "20", "--settle", "0.5", "--out", str(out))
     assert closed.returncode == 0, closed.stderr

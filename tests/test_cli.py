@@ -501,9 +501,11 @@ def test_sweep_a_task_file_on_its_own_robot(acrobot_copy, tmp_path):
     from ocp.result import Result
 
     out = tmp_path / "sweep"
-    swept = run("sweep", str(acrobot_copy), "--grid", "T=3.5,4", "--workers", "1", "--out", str(out))
+    swept = run("sweep", str(acrobot_copy), "--grid", "T=3.5,4", "--workers", "1", "--out", str(out), "--csv")
     assert swept.returncode == 0, swept.stderr
-    assert re.search(r"^wrote 2 rows to .* \(2 succeeded, 0 failed\)", swept.stdout, re.MULTILINE), swept.stdout
+    assert re.search(r"^wrote 2 rows to .*runs.parquet and .*runs.csv \(2 succeeded, 0 failed\)", swept.stdout,
+                     re.MULTILINE), swept.stdout
+    assert len((out / "runs.csv").read_text().strip().splitlines()) == 3  # a header and the two runs
     results = [Result.load(folder) for folder in (out / "runs").iterdir()]
     assert sorted(r.t[-1] for r in results) == [3.5, 4.0]
     for result in results:

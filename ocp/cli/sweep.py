@@ -18,7 +18,8 @@ def add_parser(sub) -> None:
                        help="values of one setting (repeat for more; one value fixes it): a weight of the task's cost "
                             f"terms ({', '.join(WEIGHTS)}; L_u a factor on W_u), the feet of a built-in task "
                             f"({', '.join(FOOT)}), {', '.join(others)} (mode PS+D or D)")
-    sweep.add_argument("--out", type=_folder, required=True, help="the sweep's folder: runs.csv and runs/<id>/")
+    sweep.add_argument("--out", type=_folder, required=True, help="the sweep's folder: runs.parquet and runs/<id>/")
+    sweep.add_argument("--csv", action="store_true", help="also export the table as runs.csv")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="a running Dask scheduler (tcp://host:port); default: a local cluster")
     sweep.add_argument("--workers", type=_positive_int, default=None,
@@ -43,7 +44,7 @@ def check_fits(task, grid: dict) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ocp import catalog
-    from ocp.explore.sweeps import parse_grid, sweep
+    from ocp.explore.sweeps import TABLE, export_csv, parse_grid, sweep
 
     grid = parse_grid(args.grid)  # an unknown name or a bad value is named before anything starts
     if catalog.kind(args.task) == "builtin":
@@ -59,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"getup sweep: the finished runs are kept in {args.out}; --resume continues the sweep", file=sys.stderr)
         raise
     failed = [r for r in rows if not r.get("success")]
-    print(f"wrote {len(rows)} rows to {args.out / 'runs.csv'} ({len(rows) - len(failed)} succeeded, "
+    tables = [args.out / TABLE] + ([export_csv(args.out)] if args.csv else [])
+    print(f"wrote {len(rows)} rows to {' and '.join(map(str, tables))} ({len(rows) - len(failed)} succeeded, "
           f"{len(failed)} failed) and their Results under {args.out / 'runs'}")
     if failed:
         print(f"getup sweep: {len(failed)} run(s) failed: " + "; ".join(

@@ -148,7 +148,7 @@ def simplex(m: int, n: int) -> list[tuple[float, ...]]:
             if sum(ks) == steps]
 
 
-def pareto(task, terms=("L_u", "L_qd"), out=None, weighted: int = 9, epsilons: int = 8, rest: float = 1.0,
+def pareto(task, terms, out=None, weighted: int = 9, epsilons: int = 8, rest: float = 1.0,
            base: dict | None = None, scheduler: str | None = None, workers: int | None = None,
            resume: bool = False, progress: bool = True, client=None, model=None) -> Front:
     """The Pareto front of ``task`` between ``terms``, by weighted sums and by epsilon constraints.
@@ -156,9 +156,9 @@ def pareto(task, terms=("L_u", "L_qd"), out=None, weighted: int = 9, epsilons: i
     Parameters
     ----------
     task
-        A benchmark name or an :class:`ocp.Task`.
+        A built-in task's name, an :class:`ocp.Task` (on ``model``) or a TOML task file.
     terms
-        Two or three of its cost terms.
+        Two or three of its cost terms' names, e.g. ("L_u", "L_qd").
     out
         Folder of the study: ``weighted/`` and ``epsilon/``, two sweeps (:func:`ocp.sweep.sweep`).
     weighted
@@ -170,12 +170,14 @@ def pareto(task, terms=("L_u", "L_qd"), out=None, weighted: int = 9, epsilons: i
     base, scheduler, workers, resume, progress, client, model
         As for :func:`ocp.explore.sweeps.sweep` (``base`` sets N, backend and the like).
     """
-    from ocp.humanoid import humanoid_task
+    from ocp import catalog
 
     if out is None:
         raise ValueError("pareto needs an output folder (out=...)")
     out = Path(out)
-    definition = humanoid_task(task) if isinstance(task, str) else task
+    if catalog.kind(task) == "file":  # both sweeps run its task on its robot
+        task, model = catalog.resolve(task)
+    definition = catalog.resolve(task, model=model)[0]
     f_weights = objectives(definition, tuple(terms), rest)
     measure = [{"weights": _plain(w), "limit": None} for w in f_weights]
     common = dict(base=base, scheduler=scheduler, workers=workers, resume=resume, progress=progress, client=client,

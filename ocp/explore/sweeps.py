@@ -254,7 +254,8 @@ def describe(result) -> dict:
     row.update({f"cost.{k}": float(c) for k, c in result.costs.items()})
     for j, b in enumerate(v.get("budgets") or ()):
         row[f"budget.{j}"] = b["value"]
-    for k in ("max_defect", "min_foot_margin", "max_penetration", "max_inactive_penetration",
+    reports = [t.report for t in result.definition.constraints if t.report] if result.definition else []
+    for k in ("max_defect", *reports, "max_penetration", "max_inactive_penetration",
               "max_inequality_violation", "ok"):
         if k in v:
             row[k] = v[k]
@@ -495,8 +496,9 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
     Parameters
     ----------
     task
-        A benchmark task name (its postures are searched again when a run changes the contact or
-        the feet) or an :class:`ocp.Task` (kept as it is).
+        A built-in task's name (its postures are searched again when a run changes the contact or
+        the feet), an :class:`ocp.Task` (kept as it is, on ``model``) or a TOML task file (its
+        task on its robot).
     grid
         {name: values} over :data:`GRID_NAMES`: weights, contact and foot parameters, T, N,
         backend, transcription, contacts, inactive, mode ("PS+D" or "D"), max_iter.
@@ -526,16 +528,12 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
     """
     if out is None:
         raise ValueError("sweep needs an output folder (out=...)")
-    if not isinstance(task, str):
-        from ocp.tasks import Task
+    from ocp import catalog
 
-        if not isinstance(task, Task):
-            raise ValueError(f"task must be a task name or an ocp.Task, got {type(task).__name__}")
-    else:
-        from ocp.humanoid import TASK_NAMES
-
-        if task not in TASK_NAMES:
-            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASK_NAMES)}")
+    if catalog.kind(task) == "file":  # the one error for a task that is none of these
+        if model is not None:
+            raise ValueError(f"{task}: a task file brings its own robot; model= is for an ocp.Task")
+        task, model = catalog.resolve(task)
     own_backend = "backend" in (base or {})
     base = {**DEFAULTS, **{k: check_value(k, v) for k, v in (base or {}).items() if k not in EXTRA},
             **{k: v for k, v in (base or {}).items() if k in EXTRA}}

@@ -54,13 +54,21 @@ class Layout:
         return sum(b.size for b in self.blocks)
 
     def pack(self, values: dict[str, np.ndarray]) -> np.ndarray:
-        """Flat NLP vector from time-major blocks."""
-        return np.concatenate([np.asarray(values[b.name], dtype=float).reshape(-1) for b in self.blocks])
+        """Flat NLP vector from time-major blocks, each of its block's shape."""
+        parts = []
+        for b in self.blocks:
+            value = np.asarray(values[b.name], dtype=float)
+            if value.shape != b.shape:  # a transposed block would be scrambled silently
+                raise ValueError(f"block {b.name!r} has shape {value.shape}, the layout {b.shape}")
+            parts.append(value.reshape(-1))
+        return np.concatenate(parts)
 
     def unpack(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Time-major blocks from the flat NLP vector (``unpack(arange(n))`` gives the indices)."""
         out, start = {}, 0
         x = np.asarray(x).ravel()
+        if x.size != self.n_variables:
+            raise ValueError(f"a vector of {x.size} entries for a layout of {self.n_variables} variables")
         for b in self.blocks:
             out[b.name] = x[start:start + b.size].reshape(b.shape)
             start += b.size

@@ -147,9 +147,6 @@ def test_the_layout_packs_and_unpacks_named_blocks(rng):
     np.testing.assert_array_equal(flat[index["x"][3]], values["x"][3])
 
 
-@pytest.mark.xfail(strict=True, raises=(AssertionError, pytest.fail.Exception),
-                   reason="library bug: Layout.pack flattens a block of any shape and Layout.unpack ignores "
-                          "entries beyond the layout's, so a transposed or mis-sized block passes silently")
 def test_the_layout_rejects_blocks_of_the_wrong_shape():
     lay = layout()
     good = {"x": np.zeros((K + 1, NX)), "u": np.zeros((K, 1))}

@@ -43,15 +43,18 @@ from filelock import FileLock, Timeout
 from tqdm import tqdm
 
 import robot
+from ocp.contacts import FORMULATIONS
+from ocp.formulation import INACTIVE_POLICIES
 from ocp.storage import OutputError, dumps_json, plain, write_atomic, write_json
 from ocp.transcriptions import TRANSCRIPTIONS
+from robot.contact import ContactModel
+from robot.foot import Foot
 
-CONTACT = ("F0", "kappa", "mu", "xdot_ref")  # robot.contact.ContactModel's parameters
-FOOT = ("foot.a01", "foot.a02", "foot.mu")  # robot.foot.Foot's
-WEIGHTS = ("L_u", "L_qd", "L_qdd", "L_yH")  # the humanoid's cost terms (L_u: a factor on its W_u)
-CHOICES = {"backend": robot.BACKENDS,
-           "transcription": tuple(TRANSCRIPTIONS),
-           "contacts": ("embedded", "augmented"), "inactive": ("minimal", "all", "guard"), "mode": ("PS+D", "D")}
+CONTACT = ContactModel.names()  # F0, kappa, mu, xdot_ref
+FOOT = tuple(f"foot.{name}" for name in Foot.names())  # the humanoid's feet: a01, a02, mu
+WEIGHTS = ("L_u", "L_qd", "L_qdd", "L_yH")  # the cost terms' names (L_u: a factor on the task's W_u)
+CHOICES = {"backend": robot.BACKENDS, "transcription": tuple(TRANSCRIPTIONS), "contacts": tuple(FORMULATIONS),
+           "inactive": INACTIVE_POLICIES, "mode": ("PS+D", "D")}
 NUMBERS = ("T",) + CONTACT + FOOT + WEIGHTS
 INTEGERS = ("N", "max_iter")
 #: Every name a grid may sweep, with what it is.
@@ -150,8 +153,6 @@ def _task(task, settings: dict):
     """The run's Task: a benchmark's postures are searched again with the run's contact and feet
     (as :func:`ocp.humanoid.studies.contact_sweep` does); a given Task keeps its own."""
     from ocp.humanoid import FootConstraint, foot_of, humanoid_task
-    from robot.contact import ContactModel
-    from robot.foot import Foot
 
     contact_changes = {k: settings[k] for k in CONTACT if k in settings}
     foot_changes = {k[5:]: settings[k] for k in FOOT if k in settings}

@@ -94,7 +94,7 @@ def main() -> int:
         f"Converged: {sum(r[1].success for r in rows)} of {len(rows)}. Equal to a fresh build (same iterations, "
         f"q within 1e-9 rad): {sum(same)} of {len(same)}. The first solve's time outside Ipopt is building both "
         "phases' NLPs (symbolic derivatives, compiled derivatives loaded from the disk cache, two Ipopt instances).",
-        f"These solves ran with `fidelity=False`; the fidelity check (every interval re-integrated with CVODES, "
+        f"These solves ran without the fidelity check (`Problem.solve`); the check (every interval re-integrated with CVODES, "
         f"and the open-loop run) takes {1000 * statistics.median(checks):.0f} ms more (median of {len(checks)}).",
     ]
     text = "\n".join(lines)

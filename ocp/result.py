@@ -261,7 +261,8 @@ class Result:
         meta["validation"] = {k: (np.inf if v is None and k.startswith("min_") else v)
                               for k, v in meta.get("validation", {}).items()}
         if schema < 3:
-            meta["grids"] = {_NEW_NAMES.get(k, k): g for k, g in (meta.get("grids") or {}).items() if k != "foot_margins"}
+            meta["grids"] = {_NEW_NAMES.get(k, k): g for k, g in (meta.get("grids") or {}).items()
+                             if k != "foot_margins"}
         result = cls(**meta, **arrays)
         result._check_shapes(source)
         return result

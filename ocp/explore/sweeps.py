@@ -189,7 +189,7 @@ def perturbed_guess(task, model, seed, scale: float) -> dict:
     q(s) = start + s (goal - start) + sum_m a_m sin(m pi s) / m, m = 1, 2, 3, with a_m ~ N(0,
     scale^2) rad per joint (``seed``: an integer or a sequence of them, for numpy's default_rng),
     clipped to the joint bounds; v its time derivative (zero at the ends).
-    Returns the blocks {"q": (N+1, nq), "v": (N+1, nq)} for ``Problem.solve(initial_guess=...)``.
+    Returns the blocks {"q": (N+1, nq), "v": (N+1, nq)} for ``Problem.solve(guess=Guess(blocks))``.
     """
     from ocp.formulation import joint_bounds
 

@@ -180,32 +180,32 @@ class BlockNLP:
         The pieces and their (possibly compiled) eval, grad, jac and hess Functions.
     parallel
         Threads of the mapped calls.
-    budgets
+    budget_rows
         Number of budget rows (see the module), appended after the stages' constraints. The NLP's
-        parameter vector is then [p, W_1, ..., W_budgets], each W_j ``len(weights)`` long.
+        parameter vector is then [p, W_1, ..., W_budget_rows], each W_j ``len(weights)`` long.
     weights
-        Indices in p of the cost weights a budget replaces (needed with ``budgets``).
+        Indices in p of the cost weights a budget replaces (needed with ``budget_rows``).
     """
 
     def __init__(self, n_variables: int, n_parameters: int, stages: list[Stage],
                  functions: dict[str, dict[str, ca.Function]] | None = None, parallel: int = 1,
-                 budgets: int = 0, weights=()):
+                 budget_rows: int = 0, weights=()):
         self.nx = nx = n_variables
         self.stages = stages
         self.x = x = ca.MX.sym("x", nx)
         weights = np.asarray(weights, dtype=np.int64).ravel()
-        if budgets and not weights.size:
+        if budget_rows and not weights.size:
             raise ValueError("budgets need the indices of the cost weights in p")
-        self.budgets, self.weights, self.n_stage_parameters = int(budgets), weights, int(n_parameters)
-        self.n_parameters = n_parameters + self.budgets * weights.size
+        self.budget_rows, self.weights, self.n_stage_parameters = int(budget_rows), weights, int(n_parameters)
+        self.n_parameters = n_parameters + self.budget_rows * weights.size
         p_all = ca.MX.sym("p", self.n_parameters)
         p = p_all[:n_parameters]
         self.functions = functions or {s.name: s.functions() for s in stages}
         mapping = ("thread", parallel) if parallel > 1 else ("serial",)
         lam_f = ca.MX.sym("lam_f")
         n_rows = int(sum(s.g.numel() * s.count for s in stages))
-        lam_g = ca.MX.sym("lam_g", n_rows + self.budgets)
-        if self.budgets:
+        lam_g = ca.MX.sym("lam_g", n_rows + self.budget_rows)
+        if self.budget_rows:
             for stage in stages:
                 _check_linear(stage, weights)
             keep = np.ones(n_parameters)
@@ -216,10 +216,10 @@ class BlockNLP:
                 return p * ca.DM(keep) + ca.mtimes(E, w)
 
             W = [p_all[n_parameters + j * weights.size:n_parameters + (j + 1) * weights.size]
-                 for j in range(self.budgets)]
+                 for j in range(self.budget_rows)]
             lam_b = lam_g[n_rows:]
             # sigma c(p) + sum_j lambda_j c(p_j) is c at these weights (c is linear in them).
-            p_hess, sigma = with_weights(lam_f * p[weights.tolist()] + sum(lam_b[j] * W[j] for j in range(self.budgets))), 1
+            p_hess, sigma = with_weights(lam_f * p[weights.tolist()] + sum(lam_b[j] * W[j] for j in range(self.budget_rows))), 1
         else:
             p_hess, sigma = p, lam_f
         f = 0
@@ -227,8 +227,8 @@ class BlockNLP:
         grad_vals, grad_idx = [], []
         jac_vals, jac_rows, jac_cols = [], [], []
         hess_vals, hess_rows, hess_cols = [], [], []
-        budget_c = [0] * self.budgets
-        budget_grad = [[] for _ in range(self.budgets)]
+        budget_c = [0] * self.budget_rows
+        budget_grad = [[] for _ in range(self.budget_rows)]
         row = 0
         for stage in stages:
             fn = self.functions[stage.name]
@@ -244,7 +244,7 @@ class BlockNLP:
             # Gradient: every piece adds into its variables.
             grad_vals.append(ca.vec(fn["grad"].map(K, *mapping)(Z, P, D)))
             grad_idx.append(stage.index.T.ravel())
-            for j in range(self.budgets):
+            for j in range(self.budget_rows):
                 Pj = ca.repmat(with_weights(W[j]), 1, K)
                 budget_c[j] += ca.sum2(fn["eval"].map(K, *mapping)(Z, Pj, D)[1])
                 budget_grad[j].append(ca.vec(fn["grad"].map(K, *mapping)(Z, Pj, D)))
@@ -264,10 +264,10 @@ class BlockNLP:
                                                                  ca.repmat(sigma, 1, K))))
             row += ng * K
         self.n_stage_rows = row
-        self.ng = row + self.budgets
+        self.ng = row + self.budget_rows
         # Budgets are unbounded here: their bounds come with each solve (see :meth:`bounds`).
-        self.lbg = np.concatenate(lbg + [np.full(self.budgets, -np.inf)])
-        self.ubg = np.concatenate(ubg + [np.full(self.budgets, np.inf)])
+        self.lbg = np.concatenate(lbg + [np.full(self.budget_rows, -np.inf)])
+        self.ubg = np.concatenate(ubg + [np.full(self.budget_rows, np.inf)])
         g = ca.vertcat(*g_parts, *budget_c)
 
         gi = np.concatenate(grad_idx)
@@ -280,7 +280,7 @@ class BlockNLP:
         order = np.empty(jwhere.size, dtype=np.int64)
         order[jwhere] = np.arange(jwhere.size)
         jac = ca.MX(jsp, ca.vertcat(*jac_vals)[order.tolist()])
-        if self.budgets:  # each budget's row: every piece's gradient at the budget's weights, summed
+        if self.budget_rows:  # each budget's row: every piece's gradient at the budget's weights, summed
             jac = ca.vertcat(jac, *[ca.mtimes(S, ca.vertcat(*parts)).T for parts in budget_grad])
 
         hsp, hwhere = _csc(nx, nx, np.concatenate(hess_rows), np.concatenate(hess_cols))
@@ -298,8 +298,8 @@ class BlockNLP:
     def bounds(self, limits=()) -> tuple[np.ndarray, np.ndarray]:
         """lbg and ubg with the budgets' upper bounds ``limits`` (one per budget; inf only measures)."""
         limits = np.asarray(limits, dtype=float).ravel()
-        if limits.size != self.budgets:
-            raise ValueError(f"this NLP has {self.budgets} budget(s), got {limits.size} limit(s)")
+        if limits.size != self.budget_rows:
+            raise ValueError(f"this NLP has {self.budget_rows} budget(s), got {limits.size} limit(s)")
         if np.any(np.isnan(limits)):
             raise ValueError(f"budget limits must be numbers or inf, got {limits}")
         ubg = self.ubg.copy()

@@ -1,7 +1,7 @@
 """Budgets: bounds on the whole horizon's total of some cost terms (the epsilon-constraint method).
 
-``Problem(task, budgets=k)`` builds k budget rows into the dynamic phase's NLP
-(:class:`ocp.assembly.BlockNLP`); each solve then takes ``budget=[Budget(weights, limit), ...]``:
+``Problem(task, model, budget_rows=k)`` builds k budget rows into the dynamic phase's NLP
+(:class:`ocp.assembly.BlockNLP`); each solve then takes ``Values(budgets=[Budget(weights, limit), ...])``:
 
     sum over the horizon of  sum_k W_k L_k  <=  limit
 
@@ -69,10 +69,10 @@ def weight_indices(form) -> np.ndarray:
     return np.concatenate([index[f"{t.name}.weight"] for t in form.task.costs]).astype(np.int64)
 
 
-def check_count(budgets) -> int:
-    if isinstance(budgets, bool) or not isinstance(budgets, int) or budgets < 0:
-        raise ValueError(f"budgets must be a non-negative integer (how many budget rows to build), got {budgets!r}")
-    return budgets
+def check_count(rows) -> int:
+    if isinstance(rows, bool) or not isinstance(rows, int) or rows < 0:
+        raise ValueError(f"budget_rows must be a non-negative integer (how many budget rows to build), got {rows!r}")
+    return rows
 
 
 def values(block, task, budgets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -81,8 +81,8 @@ def values(block, task, budgets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for b in budgets:
         if not isinstance(b, Budget):
             raise ValueError(f"budget entries must be ocp.budget.Budget, got {type(b).__name__}")
-    if len(budgets) != block.budgets:
-        raise ValueError(f"the problem was built with {block.budgets} budget(s) (Problem(..., budgets=k)), "
+    if len(budgets) != block.budget_rows:
+        raise ValueError(f"the problem was built with {block.budget_rows} budget row(s) (Problem(..., budget_rows=k)), "
                          f"the solve gives {len(budgets)}")
     extra = np.concatenate([b.vector(task) for b in budgets]) if budgets else np.zeros(0)
     lbg, ubg = block.bounds([b.limit for b in budgets])

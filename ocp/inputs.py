@@ -43,8 +43,8 @@ class Values:
     clock
         (s0, scale): the time-varying terms read s0 + scale t / T (a re-plan over part of a task,
         :mod:`ocp.mpc`); for a scheme built with ``clock=True``.
-    budget
-        One :class:`ocp.budget.Budget` per budget row the Problem was built with.
+    budgets
+        One :class:`ocp.budget.Budget` per budget row the Problem was built with (``budget_rows``).
     """
 
     weights: object = None
@@ -52,7 +52,7 @@ class Values:
     terms: Mapping | None = None
     T: float | None = None
     clock: tuple[float, float] | None = None
-    budget: tuple | None = None
+    budgets: tuple | None = None
 
     def __post_init__(self) -> None:
         if self.weights is not None and not (isinstance(self.weights, Mapping) or hasattr(self.weights, "as_mapping")):
@@ -70,8 +70,8 @@ class Values:
             if len(clock) != 2 or not all(math.isfinite(c) for c in clock):
                 raise ValueError(f"Values.clock must be two finite numbers (s0, scale), got {self.clock!r}")
             object.__setattr__(self, "clock", clock)
-        if self.budget is not None:
-            object.__setattr__(self, "budget", tuple(self.budget))
+        if self.budgets is not None:
+            object.__setattr__(self, "budgets", tuple(self.budgets))
 
 
 @dataclass(frozen=True)

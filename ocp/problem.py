@@ -116,7 +116,7 @@ def structure(task: Task) -> tuple:
     return (task.N, task.grid, len(task.start), task.contacts, task.ground, tuple(t.structure() for t in task.terms))
 
 
-def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, parallel, log, budgets=0) -> NLP:
+def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, parallel, log, budget_rows=0) -> NLP:
     t0 = time.perf_counter()
     form = Formulation(model, task, contacts, inactive, pseudo_static, scheme.parameters)
     variables = form.contact.variables(form.points.n_forces)
@@ -125,8 +125,8 @@ def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, par
     functions = {stage.name: stage.functions() for stage in stages}
     if compiled:
         functions = compile_functions(functions, log=log)
-    block = BlockNLP(layout.n_variables, form.spec.size, stages, functions, parallel=parallel, budgets=budgets,
-                     weights=budgeting.weight_indices(form) if budgets else ())
+    block = BlockNLP(layout.n_variables, form.spec.size, stages, functions, parallel=parallel, budget_rows=budget_rows,
+                     weights=budgeting.weight_indices(form) if budget_rows else ())
     readouts = {stage.name: stage.readout() for stage in stages}
     modelled = next(stage.readout(["modelled"]) for stage in stages if "modelled" in stage.outputs)
     progress = (progressing.Progress(f"progress_{next(_PROGRESS_NAMES)}", layout.n_variables, block.ng)
@@ -174,14 +174,14 @@ class Problem:
         Extra Ipopt options.
     verbose
         Print Ipopt's iteration log.
-    budgets
+    budget_rows
         Rows bounding totals of cost terms over the horizon (:mod:`ocp.budget`), built into the
-        dynamic phase; each solve then gives that many ``Values(budget=[Budget(...), ...])``.
+        dynamic phase; each solve then gives that many ``Values(budgets=[Budget(...), ...])``.
     """
 
     def __init__(self, task: Task, model: robot.Model, transcription="midpoint", contacts: str = "augmented",
                  inactive: str = "minimal", compiled: bool = True, parallel: int = 1, ipopt: dict | None = None,
-                 verbose: bool = False, budgets: int = 0):
+                 verbose: bool = False, budget_rows: int = 0):
         if not isinstance(task, Task):
             raise ValueError(f"task must be an ocp.Task, got {type(task).__name__} (a built-in task's name: "
                              "ocp.humanoid_task(name), a task file: ocp.task_file.load(path))")
@@ -201,7 +201,7 @@ class Problem:
         check_task(self.model, task)
         self.contacts, self.inactive, self.compiled, self.parallel = contacts, inactive, compiled, parallel
         self.ipopt = check_ipopt(ipopt or {})
-        self.budgets = budgeting.check_count(budgets)
+        self.budget_rows = budgeting.check_count(budget_rows)
         self.verbose = verbose
 
     def for_task(self, task: Task) -> "Problem":
@@ -209,7 +209,7 @@ class Problem:
         another grid (the coarse start, mesh refinement)."""
         return Problem(task, self.model, transcription=self.scheme, contacts=self.contacts, inactive=self.inactive,
                        compiled=self.compiled, parallel=self.parallel, ipopt=self.ipopt, verbose=self.verbose,
-                       budgets=self.budgets)
+                       budget_rows=self.budget_rows)
 
     def layout(self) -> Layout:
         """The NLP's variable blocks, without building it."""
@@ -226,7 +226,7 @@ class Problem:
     def _key(self, pseudo_static: bool) -> tuple:
         # id(model) stays unique while its NLP is cached: the NLP holds the model
         return (id(self.model), structure(self.task), scheme_key(self.scheme_of(pseudo_static)), self.contacts,
-                self.inactive, pseudo_static, self.compiled, self.parallel, 0 if pseudo_static else self.budgets)
+                self.inactive, pseudo_static, self.compiled, self.parallel, 0 if pseudo_static else self.budget_rows)
 
     def is_built(self, pseudo_static: bool) -> bool:
         """Whether the phase's NLP is in the process-wide cache (its next solve builds nothing)."""
@@ -238,7 +238,7 @@ class Problem:
         if key not in _CACHE:
             _CACHE[key] = _build(self.model, self.task, self.scheme_of(pseudo_static), self.contacts, self.inactive,
                                  pseudo_static, self.compiled, self.parallel, log=print if self.verbose else None,
-                                 budgets=0 if pseudo_static else self.budgets)
+                                 budget_rows=0 if pseudo_static else self.budget_rows)
         return _CACHE[key]
 
     def task_with(self, values: Values | None = None, boundary: Boundary | None = None) -> Task:
@@ -286,7 +286,7 @@ class Problem:
     def _numbers(self, nlp: NLP, task: Task, values: Values, boundary: Boundary) -> dict[str, np.ndarray]:
         scheme = nlp.scheme
         p = self._parameters(nlp, task, values)
-        extra, lbg, ubg = budgeting.values(nlp.block, task, values.budget if nlp.block.budgets else None)
+        extra, lbg, ubg = budgeting.values(nlp.block, task, values.budgets if nlp.block.budget_rows else None)
         lower, upper = joint_bounds(self.model, task)
         lbx, ubx = scheme.bounds(nlp.layout, lower, upper, task.start, task.goal, **boundary.moving)
         lbx, ubx = limit_bounds(nlp.layout, lbx, ubx, self.model, task)  # torque and speed limits, motors
@@ -391,8 +391,8 @@ class Problem:
                 break  # a failed stage is reported, never used to warm-start the next
         g = np.array(sol["g"]).ravel()
         result = _result(self.model, task, nlp, x, p[:nlp.form.spec.size], g, lbx, ubx, phases, options)
-        if nlp.block.budgets:  # the budgets' totals, and whether they hold
-            rows, notes = budgeting.report(values.budget, g)
+        if nlp.block.budget_rows:  # the budgets' totals, and whether they hold
+            rows, notes = budgeting.report(values.budgets, g)
             result.validation["budgets"] = rows
             result.validation["notes"] += notes
             result.validation["ok"] = result.validation["ok"] and not notes

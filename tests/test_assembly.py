@@ -276,7 +276,7 @@ def test_constraint_bounds_come_in_the_order_of_g():
 def test_budget_rows_are_the_objective_at_their_own_weights(rng):
     """Two budget rows after the stages' rows: each is the whole objective with the cost weights
     replaced by its own (p's last entries), and its Jacobian row and Hessian share are exact."""
-    block = BlockNLP(layout().n_variables, NP, stages(), budgets=2, weights=WEIGHTS)
+    block = BlockNLP(layout().n_variables, NP, stages(), budget_rows=2, weights=WEIGHTS)
     assert block.ng == 2 * K + K + 1 + 2 and block.n_parameters == NP + 2 * len(WEIGHTS)
     x, p, lam_f, lam_g = random_point(rng, n_budgets=2)
     got = assembled(block, x, p, lam_f, lam_g)
@@ -292,7 +292,7 @@ def test_budget_rows_are_the_objective_at_their_own_weights(rng):
 
 
 def test_budget_bounds_are_given_per_solve():
-    block = BlockNLP(layout().n_variables, NP, stages(), budgets=2, weights=WEIGHTS)
+    block = BlockNLP(layout().n_variables, NP, stages(), budget_rows=2, weights=WEIGHTS)
     lbg, ubg = block.bounds([3.0, np.inf])
     n_rows = 2 * K + K + 1
     np.testing.assert_array_equal(lbg[n_rows:], [-np.inf, -np.inf])
@@ -307,7 +307,7 @@ def test_budget_bounds_are_given_per_solve():
 
 def test_budgets_need_costs_linear_in_their_weights():
     with pytest.raises(ValueError, match="indices of the cost weights"):
-        BlockNLP(layout().n_variables, NP, stages(), budgets=1)
+        BlockNLP(layout().n_variables, NP, stages(), budget_rows=1)
 
     def quadratic(x0, x1, u, tau, w_u, w_x):
         return w_u**2 * u**2 + w_x * x0[0]
@@ -317,7 +317,7 @@ def test_budgets_need_costs_linear_in_their_weights():
 
     for kind in (dict(interval_cost=quadratic), dict(interval_cost=offset)):
         with pytest.raises(ValueError, match="stage 'interval': budgets need costs linear"):
-            BlockNLP(layout().n_variables, NP, stages(**kind), budgets=1, weights=WEIGHTS)
+            BlockNLP(layout().n_variables, NP, stages(**kind), budget_rows=1, weights=WEIGHTS)
     # Without budgets the same stages build: only a budget needs the linearity.
     BlockNLP(layout().n_variables, NP, stages(interval_cost=quadratic))
 
@@ -329,4 +329,4 @@ def test_budgets_need_constraints_free_of_weights():
     node = Stage(name="node", z=x, p=p, d=ca.SX.sym("d"), g=p[1] * x[0], c=p[1] * x[1] ** 2, index=index,
                  data=np.zeros((1, K + 1)), lbg=np.zeros((1, K + 1)), ubg=np.zeros((1, K + 1)), outputs={})
     with pytest.raises(ValueError, match="constraints without them"):
-        BlockNLP(layout().n_variables, NP, [node], budgets=1, weights=WEIGHTS)
+        BlockNLP(layout().n_variables, NP, [node], budget_rows=1, weights=WEIGHTS)

@@ -161,10 +161,10 @@ def test_budget_derivatives_match_casadi_automatic_ones(models, rng):
     """With two budget rows, the assembled gradient, Jacobian (budget rows included) and
     Lagrangian Hessian (from the stages' Hessians at combined weights) equal casadi's own."""
     task = humanoid_task("supine_to_standing").with_options(N=4)
-    problem = Problem(task, model=models["closed_form"], compiled=False, budgets=2)
+    problem = Problem(task, model=models["closed_form"], compiled=False, budget_rows=2)
     nlp = problem.nlp(pseudo_static=False)
     block = nlp.block
-    assert block.budgets == 2 and block.ng == block.n_stage_rows + 2
+    assert block.budget_rows == 2 and block.ng == block.n_stage_rows + 2
     x, p, f, g = (block.problem[k] for k in ("x", "p", "f", "g"))
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
     reference = ca.Function("ref", [x, p, lam_f, lam_g], [
@@ -194,7 +194,7 @@ def test_budgets_reject_what_they_cannot_bound(models):
     with pytest.raises(ValueError, match="no cost term|does not have"):
         Budget({"L_x": 1.0}).vector(task)
     with pytest.raises(ValueError, match="non-negative integer"):
-        Problem(task, model=models["closed_form"], budgets=-1)
+        Problem(task, model=models["closed_form"], budget_rows=-1)
     with pytest.raises(ValueError, match="5 non-negative number"):
         Budget({"L_u": (1.0, 2.0)}).vector(task)
 

@@ -229,13 +229,13 @@ def execute(task, settings: dict, guess=None, model=None) -> tuple[dict, object]
         if key not in _PROBLEMS:
             ipopt = {"max_iter": int(s["max_iter"])} if s.get("max_iter") else None
             _PROBLEMS[key] = Problem(solved, robot_model, transcription=s["transcription"], contacts=s["contacts"],
-                                     inactive=s["inactive"], ipopt=ipopt, budgets=len(budgets))
+                                     inactive=s["inactive"], ipopt=ipopt, budget_rows=len(budgets))
         problem = _PROBLEMS[key]
         if s.get("perturb"):
             guess = perturbed_guess(solved, problem.model, s["perturb"]["seed"], float(s["perturb"]["scale"]))
         values, boundary = of_task(solved.with_options(weights=_weights(solved, s), **({"T": s["T"]} if "T" in s
                                                                                       else {})))
-        values = replace(values, budget=budgets or None)
+        values = replace(values, budgets=budgets or None)
         result = problem.solve(values, boundary, Guess(blocks=guess), pseudo_static=s["mode"] == "PS+D")
         result.validation["fidelity"] = fidelity.check(result, problem.model)
     except Exception as err:  # noqa: BLE001 (any failure of a run is its row, never the sweep's end)

@@ -65,9 +65,9 @@ class StageQP:
 
     def __init__(self, nlp, curvature, jac: ca.Sparsity, options: dict | None = None):
         names = [s.name for s in nlp.stages]
-        if names != ["interval", "node"] or nlp.block.budgets:
+        if names != ["interval", "node"] or nlp.block.budget_rows:
             raise ValueError(f"HPIPM's stage-wise QP needs the midpoint rule's interval and node stages and no "
-                             f"budget rows; this NLP has stages {names} and {nlp.block.budgets} budget row(s)")
+                             f"budget rows; this NLP has stages {names} and {nlp.block.budget_rows} budget row(s)")
         interval, node = nlp.stages
         if node.g.numel():
             raise ValueError(f"HPIPM's stage-wise QP takes no rows on the nodes; this NLP has {node.g.numel()}")

@@ -63,7 +63,7 @@ def refine(problem: Problem, tol: float, values: Values | None = None, boundary:
     """
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
         raise ValueError(f"refine tolerance must be a positive number of radians, got {tol!r}")
-    if problem.budgets:
+    if problem.budget_rows:
         raise ValueError("refine does not take budgets: refine without them, or solve the refined task")
     boundary = boundary or Boundary()
     if boundary.moving or (guess is not None and guess.iterate is not None):

@@ -511,6 +511,9 @@ def test_sweep_a_task_file_on_its_own_robot(acrobot_copy, tmp_path):
     for result in results:
         assert result.success and result.model["name"] == "acrobot" and result.q.shape == (41, 2)
         assert result.options["pseudo_static"] is False
+    run_folder = next((out / "runs").iterdir())
+    checked = run("check", str(run_folder))  # a run's Result rebuilds the robot from its task file
+    assert checked.returncode == 0, checked.stderr
 
 
 @pytest.mark.solve

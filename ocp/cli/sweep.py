@@ -47,14 +47,16 @@ def run(args: argparse.Namespace) -> int:
     from ocp.explore.sweeps import TABLE, export_csv, parse_grid, sweep
 
     grid = parse_grid(args.grid)  # an unknown name or a bad value is named before anything starts
-    if catalog.kind(args.task) == "builtin":
-        task, own = args.task, {}  # by name: a run that changes the contact searches its postures again
-    else:
-        task, model = catalog.resolve(args.task)
-        check_fits(task, grid)
-        own = {"model": model, **({} if pseudo_static_default(task, model) else {"base": {"mode": "D"}})}
+    # A built-in name: a run that changes the contact searches its postures again. A task file is
+    # checked here and read again by the sweep, whose runs' Results then remember it.
+    own = {}
+    if catalog.kind(args.task) == "file":
+        definition, model = catalog.resolve(args.task)
+        check_fits(definition, grid)
+        if not pseudo_static_default(definition, model):
+            own["base"] = {"mode": "D"}
     try:
-        rows = sweep(task, grid, out=args.out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+        rows = sweep(args.task, grid, out=args.out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
                      **own)
     except KeyboardInterrupt:
         print(f"getup sweep: the finished runs are kept in {args.out}; --resume continues the sweep", file=sys.stderr)

@@ -531,9 +531,11 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
         raise ValueError("sweep needs an output folder (out=...)")
     from ocp import catalog
 
+    task_file = None
     if catalog.kind(task) == "file":  # the one error for a task that is none of these
         if model is not None:
             raise ValueError(f"{task}: a task file brings its own robot; model= is for an ocp.Task")
+        task_file = task
         task, model = catalog.resolve(task)
     own_backend = "backend" in (base or {})
     base = {**DEFAULTS, **{k: check_value(k, v) for k, v in (base or {}).items() if k not in EXTRA},
@@ -574,15 +576,17 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
                 folder.start()  # only now: a sweep that cannot start leaves no plan behind
                 folder.write_table(ordered())
                 with progress_bar(ids, rows, enabled=progress) as bar:
-                    _run_all(dask, task, todo, folder, rows, ids, bar, ordered, model)
+                    _run_all(dask, task, todo, folder, rows, ids, bar, ordered, model, task_file)
         return ordered()
     finally:
         folder.close()
 
 
-def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar: tqdm, ordered, model=None) -> None:
+def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar: tqdm, ordered, model=None,
+             task_file=None) -> None:
     from distributed import as_completed
 
+    from ocp import catalog
     from ocp.result import Result
 
     index = {i: n for n, i in enumerate(ids)}
@@ -602,6 +606,8 @@ def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar: t
                 row, result = {"success": False, "status": f"error: {type(err).__name__}: {err}"}, None
             future.release()
             row = {"run": rid, "index": index[rid], **s, **row}
+            if result is not None and task_file is not None:
+                catalog.remember(result, task_file)  # `getup check` of a run rebuilds its robot from it
             folder.record(rid, row, result)
             rows[rid] = row
             folder.write_table(ordered())

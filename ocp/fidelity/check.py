@@ -30,10 +30,8 @@ from __future__ import annotations
 import math
 import time
 
-import casadi as ca
 import numpy as np
 
-import robot
 from ocp.fidelity.integrator import MAX_NUM_STEPS, failure_reason, simulator
 from ocp.formulation import contact_points
 from robot.contact import ContactModel

@@ -166,7 +166,7 @@ class Simulation:
             values = {k: ca.DM(np.atleast_1d(np.asarray(val, dtype=float))) for k, val in term.values().items()}
             g = term.expression(at, values)
             lo, hi = term.bounds(g.numel())
-            self.rows[term.name] = slice(sum(r.numel() for r in rows), sum(r.numel() for r in rows) + g.numel())
+            self.rows[term.name] = slice(len(labels), len(labels) + g.numel())  # one label per row so far
             rows.append(g)
             labels += [f"{term.name}: {n}" for n in term.row_names(g.numel())]
             lower.append(lo)

@@ -13,8 +13,9 @@ import numpy as np
 
 #: Version of result.json; 1 had no "schema" key (and no definition, model, grids), 2 named two arrays
 #: after the humanoid: "hinge" (now base_reaction) and "foot_margins" (now constraints["foot"]).
-SCHEMA = 3
+SCHEMA = 4  # 4: series (an executed motion's measurements)
 CONSTRAINT = "constraint:"  # prefix of a constraint term's array in result.npz and in grids
+SERIES = "series:"  # prefix of a measured series in result.npz and in grids
 
 
 @dataclass
@@ -63,7 +64,10 @@ class Result:
     - ``points`` (N+1, 2, P): positions of the points, m;
     - ``constraints``: {term name: values}, each path-constraint term that reports (its
       ``report``, e.g. the humanoid's ``foot``: (N, 5), the margins that must be >= 0), on the
-      term's grid.
+      term's grid;
+    - ``series``: {name: values}, what an engine measured along an executed motion (MuJoCo's
+      foot pose, sole forces, centre of pressure: :mod:`ocp.engines.mujoco`), (N+1, k) on the
+      nodes or (N, k) on the intervals; their columns are named in ``validation["engine"]``.
 
     ``grids`` names the time grid of each array (``times(name)`` gives its times and
     ``sample(t)`` the values at any time, by the transcription's own interpolation);
@@ -94,6 +98,7 @@ class Result:
     versions: dict = field(default_factory=dict)
     grids: dict = field(default_factory=dict)
     constraints: dict = field(default_factory=dict)
+    series: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -130,9 +135,11 @@ class Result:
                              **self.options.get("transcription_options", {}))
 
     def array(self, name: str) -> np.ndarray:
-        """An array by name: one of :attr:`ARRAYS`, or ``"constraint:<term>"``."""
+        """An array by name: one of :attr:`ARRAYS`, ``"constraint:<term>"`` or ``"series:<name>"``."""
         if name.startswith(CONSTRAINT):
             return self.constraints[name[len(CONSTRAINT):]]
+        if name.startswith(SERIES):
+            return self.series[name[len(SERIES):]]
         return getattr(self, name)
 
     def _grid(self, name: str) -> str:
@@ -186,7 +193,7 @@ class Result:
         atomically: a reader sees the old result or the new one, never a mix."""
         from ocp.storage import dumps_json, staged, write_atomic
 
-        meta = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in (*self.ARRAYS, "constraints")}
+        meta = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in (*self.ARRAYS, "constraints", "series")}
         meta["phases"] = [asdict(p) for p in self.phases]
         meta["definition"] = self.definition.to_dict() if self.definition is not None else None
         meta = {"schema": SCHEMA, **meta, "success": self.success}
@@ -194,7 +201,8 @@ class Result:
         directory = Path(directory)
         arrays = io.BytesIO()
         np.savez(arrays, **{k: getattr(self, k) for k in self.ARRAYS},
-                 **{CONSTRAINT + name: values for name, values in self.constraints.items()})
+                 **{CONSTRAINT + name: values for name, values in self.constraints.items()},
+                 **{SERIES + name: values for name, values in self.series.items()})
         with staged(directory, replaces={"result.npz", "result.json"}) as stage:
             write_atomic(stage / "result.npz", arrays.getvalue())  # errors name the file and the reason
             write_atomic(stage / "result.json", text)
@@ -225,8 +233,9 @@ class Result:
         if missing:
             raise ValueError(f"corrupt Result: {arrays_path} has no array(s) {missing}")
         constraints = {k[len(CONSTRAINT):]: v for k, v in arrays.items() if k.startswith(CONSTRAINT)}
+        series = {k[len(SERIES):]: v for k, v in arrays.items() if k.startswith(SERIES)}
         arrays = {k: arrays[k] for k in cls.ARRAYS}
-        return cls._from_parts(meta, {**arrays, "constraints": constraints}, meta_path)
+        return cls._from_parts(meta, {**arrays, "constraints": constraints, "series": series}, meta_path)
 
     @classmethod
     def _from_parts(cls, meta, arrays: dict, source) -> "Result":
@@ -237,7 +246,7 @@ class Result:
         if schema not in range(1, SCHEMA + 1):
             raise ValueError(f"{source} has result schema {schema}; this getup reads schemas 1 to {SCHEMA}")
         meta.pop("success", None)
-        names = {f.name for f in fields(cls)} - set(cls.ARRAYS) - {"constraints"}
+        names = {f.name for f in fields(cls)} - set(cls.ARRAYS) - {"constraints", "series"}
         required = ("task", "backend", "options", "point_names", "active", "costs", "phases")
         missing = [k for k in required if k not in meta]
         if missing:
@@ -276,9 +285,10 @@ class Result:
             if getattr(self, name).shape != shape or n < 2:
                 raise ValueError(f"corrupt Result: {source}: {name} has shape {getattr(self, name).shape}, "
                                  f"expected {shape}")
-        for name, values in self.constraints.items():
-            if values.ndim != 2 or values.shape[0] not in (n - 1, n):
-                raise ValueError(f"corrupt Result: {source}: constraint {name!r} has shape {values.shape}")
+        for kind, arrays in (("constraint", self.constraints), ("series", self.series)):
+            for name, values in arrays.items():
+                if values.ndim != 2 or values.shape[0] not in (n - 1, n):
+                    raise ValueError(f"corrupt Result: {source}: {kind} {name!r} has shape {values.shape}")
 
 
 _NEW_NAMES = {"hinge": "base_reaction"}  # schema 2's array names, renamed in schema 3

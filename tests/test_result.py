@@ -28,7 +28,7 @@ def result(models):
 def test_a_saved_result_carries_everything_to_reproduce_it(result, tmp_path):
     result.save(tmp_path)
     meta = json.loads((tmp_path / "result.json").read_text(), parse_constant=lambda c: pytest.fail(f"JSON has {c}"))
-    assert meta["schema"] == 3 and meta["definition"]["contact"]["kappa"] == 5e4
+    assert meta["schema"] == 4 and meta["definition"]["contact"]["kappa"] == 5e4
     assert meta["definition"]["constraints"][0]["foot"] == {"a01": 0.2, "a02": 0.058, "mu": 1.0}
     assert meta["model"]["urdf"].startswith("<?xml") and "/work/" not in json.dumps(meta)  # no absolute paths
     assert set(meta["versions"]) >= {"casadi", "pin", "numpy", "getup-trajopt"}

@@ -33,8 +33,9 @@ def _push_span(ax, result) -> None:
         ax.axvspan(push["start"], push["start"] + push["duration"], color="tab:red", alpha=0.15, lw=0)
 
 
-def tracking(plan, closed, open_loop=None):
-    """Joint angles (deg) and torques (N m) against time: the plan dashed, the closed loop solid,
+def tracking(plan, closed, open_loop=None, label: str = "closed loop"):
+    """Joint angles (deg) and torques (N m) against time: the plan dashed, ``closed`` (the closed
+    loop, or the run ``label`` names) solid,
     the open loop dotted (up to where it failed); the push shaded."""
     names, _ = joints(plan)
     fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
@@ -58,7 +59,7 @@ def tracking(plan, closed, open_loop=None):
     push = sim.get("push")
     what = "no push" if not push else (f"push {push['force'][0]:g}, {push['force'][1]:g} N on the {push['link']} at "
                                        f"{push['start']:g} s for {push['duration']:g} s")
-    title = f"{closed.task}: plan (dashed), closed loop (solid)"
+    title = f"{closed.task}: plan (dashed), {label} (solid)"
     if open_loop is not None:
         fail = open_loop.validation["simulation"]["failure"]
         title += ", open loop (dotted" + (f", fails at {fail['time']:.2f} s)" if fail else ")")
@@ -105,6 +106,19 @@ def write_figures(plan, closed, open_loop, directory) -> list[Path]:
     return paths
 
 
+def _foot_motion(result, times):
+    """The executed foot's pose (x, lift, tilt) at ``times`` and its sole, or None without one."""
+    if "foot" not in result.series or result.definition is None:
+        return None
+    from ocp.humanoid.tasks import foot_of
+
+    sole = foot_of(result.definition)
+    if sole is None:
+        return None
+    pose = np.column_stack([np.interp(times, result.t, result.series["foot"][:, j]) for j in range(3)])
+    return {"pose": pose, "length": sole.a01 + sole.a02, "centre": (sole.a02 - sole.a01) / 2}
+
+
 def _draw(vis, result, ghost, fps: int) -> None:
     """The executed motion and, translucent, the plan (held at its end) on meshcat ``vis``."""
     import meshcat.geometry as g
@@ -133,10 +147,19 @@ def _draw(vis, result, ghost, fps: int) -> None:
     times = np.arange(0.0, result.t[-1] + 1e-9, 1.0 / fps)
     motions = {"humanoid": result.sample(np.clip(times, 0, result.t[-1]), names=("q",))["q"],
                "plan": ghost.sample(np.clip(times, 0, ghost.t[-1]), names=("q",))["q"]}
+    foot = _foot_motion(result, times)
+    if foot is not None:  # an engine's free foot (MuJoCo): the executed robot stands on it
+        vis[f"{ROOT}/humanoid/foot"].set_object(g.Box([foot["length"], 0.03, 0.1]),
+                                                 g.MeshLambertMaterial(color=0x444444))
+        vis[f"{ROOT}/humanoid/foot"].set_transform(tf.translation_matrix([foot["centre"], -0.015, 0.0]))
     data, vdata = model.createData(), visual.createData()
     anim = Animation(default_framerate=fps)
     for i in range(len(times)):
         with anim.at_frame(vis, i) as frame:
+            if foot is not None:
+                x, y, tilt = foot["pose"][i]
+                frame[f"{ROOT}/humanoid"].set_transform(tf.translation_matrix([x, y, 0.0])
+                                                        @ tf.rotation_matrix(tilt, [0, 0, 1]))
             for name, viz in robots.items():
                 pin.forwardKinematics(model, data, motions[name][i])
                 pin.updateGeometryPlacements(model, data, visual, vdata)

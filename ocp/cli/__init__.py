@@ -11,12 +11,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ocp.cli import check, mpc, plot, report, show, solve, sweep, tasks
+from ocp.cli import check, execute, mpc, plot, report, show, solve, sweep, tasks
 from ocp.cli.common import BAD_INPUT, CANNOT_WRITE, DID_NOT_CONVERGE, INTERRUPTED, _identity
 from ocp.storage import OutputError
 
 #: The subcommands, in the order `getup --help` lists them; each module has add_parser(sub) and run(args).
-SUBCOMMANDS = (report, tasks, solve, plot, check, show, sweep, mpc)
+SUBCOMMANDS = (report, tasks, solve, plot, check, show, sweep, mpc, execute)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -12,7 +12,10 @@ from ocp.cli.common import (DID_NOT_CONVERGE, TASK_HELP, _folder, _positive_floa
 from ocp.storage import staged
 from robot import BACKENDS, DEFAULT_BACKEND, HumanoidParams
 
-MPC_OUTPUTS = frozenset({"plan", "closed_loop", "open_loop", "tracking.png", "resolve_times.png", "animation.html"})
+MPC_OUTPUTS = frozenset({"plan", "closed_loop", "open_loop", "tracking.png", "resolve_times.png", "animation.html",
+                         "foot.png", "contact_forces.png"})
+#: m: how far inside the sole's ends a plan for MuJoCo's real foot keeps its centre of pressure.
+MUJOCO_FOOT_MARGIN = 0.02
 #: Intervals of a built-in task's plan: its re-plan period is T / N (25 ms over 5 s).
 BUILTIN_INTERVALS = 200
 
@@ -50,6 +53,13 @@ def add_parser(sub) -> None:
                         help="the rti mode's QP solver, a casadi conic (default "
                              + ", ".join(f"{solver} on the {hessian} Hessian" for hessian, solver in mpc.QPSOL.items())
                              + ")")
+    parser.add_argument("--engine", choices=("simulator", "mujoco"), default="simulator",
+                        help="the plant: simulator (the plan's model and contact law, the feet held by their "
+                             "margins) or mujoco (MuJoCo, a foot free in the plane, measured joints) (default simulator)")
+    parser.add_argument("--foot-margin", type=float, default=None, metavar="M",
+                        help="m: the plan keeps the feet's centre of pressure this far inside the sole's ends "
+                             f"(default {MUJOCO_FOOT_MARGIN:g} with --engine mujoco, 0 on the simulator; a task "
+                             "with the humanoid's feet only)")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write only the Results")
     parser.set_defaults(run=run, output_of=lambda args: args.out)
 
@@ -67,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--push {push.link}: {err}") from None
     N = args.N or (BUILTIN_INTERVALS if catalog.kind(args.task) == "builtin" else task.N)
     task = task.with_options(N=N, **({} if args.T is None else {"T": args.T}))
+    margin = args.foot_margin if args.foot_margin is not None else (MUJOCO_FOOT_MARGIN if args.engine == "mujoco" else 0.0)
+    task = _with_foot_margin(task, margin, given=args.foot_margin is not None)
     if args.horizon is not None and args.horizon > task.N:
         raise ValueError(f"--horizon {args.horizon} is longer than the task's {task.N} intervals")
     if not (math.isfinite(args.settle) and args.settle >= 0):
@@ -90,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"getup mpc: the plan of {task.name} did not converge: {plan.failure}", file=sys.stderr)
             return DID_NOT_CONVERGE
         runs = mpc.closed_loop(plan, model, push=push, horizon=args.horizon, settle=args.settle, mode=args.mode,
-                               qpsol=args.qpsol, hessian=args.hessian, damping=args.damping,
+                               qpsol=args.qpsol, hessian=args.hessian, damping=args.damping, engine=args.engine,
                                log=lambda line: print(line, flush=True))
         with _writing(stage):
             plan.save(stage / "plan")
@@ -102,6 +114,10 @@ def run(args: argparse.Namespace) -> int:
 
                 write_figures(plan, runs["closed_loop"], runs["open_loop"], stage)
                 export_html(runs["closed_loop"], plan, stage / "animation.html")
+                if args.engine == "mujoco":
+                    from viz.execution import write_engine_figures
+
+                    write_engine_figures(plan, runs["closed_loop"], stage)
     for name, result in runs.items():
         print(f"{name}: {mpc.summary(result)}")
     print(f"wrote {out / 'plan'}, {out / 'closed_loop'} and {out / 'open_loop'}"
@@ -110,3 +126,25 @@ def run(args: argparse.Namespace) -> int:
         print(f"getup mpc: the closed loop did not reach the goal: {runs['closed_loop'].failure}", file=sys.stderr)
         return DID_NOT_CONVERGE
     return 0
+
+
+def _with_foot_margin(task, margin: float, given: bool):
+    """``task`` with its feet's centre-of-pressure margin (m); a margin asked of a task without the
+    humanoid's feet is an error, the default one is left out."""
+    import dataclasses
+    import math
+
+    from ocp.humanoid.tasks import FootConstraint
+
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ValueError(f"--foot-margin must be a non-negative number of metres, got {margin}")
+    if not any(isinstance(t, FootConstraint) for t in task.constraints):
+        if given and margin:
+            raise ValueError(f"--foot-margin: the task {task.name} has no feet (no foot constraint)")
+        return task
+    try:
+        terms = tuple(dataclasses.replace(t, margin=margin) if isinstance(t, FootConstraint) else t
+                      for t in task.constraints)
+    except ValueError as err:
+        raise ValueError(f"--foot-margin: {err}") from None
+    return dataclasses.replace(task, constraints=terms)

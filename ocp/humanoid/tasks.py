@@ -7,6 +7,8 @@ nearest feasible postures searched with the task's own contact and foot paramete
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import asdict, dataclass, field
 from typing import ClassVar
 
@@ -51,17 +53,27 @@ class Weights:
 class FootConstraint(Constraint):
     """The removed feet of Section 3.6 hold: the five margins of :func:`robot.foot.margins` are
     >= 0 on every interval, with the ground's force on the ankle hinge (the base reaction) and
-    the torque of joint ``joint`` (the ankle)."""
+    the torque of joint ``joint`` (the ankle). With a ``margin`` (m) the centre of pressure stays
+    that far inside both ends of the sole: a plan for a real foot (MuJoCo's, :mod:`ocp.engines`)
+    rather than the removed one, whose plans ride the heel's edge."""
 
     foot: Foot = field(default_factory=Foot)
     joint: int = 0
     name: str = "foot"
+    margin: float = 0.0
     needs_inputs: ClassVar[bool] = True
     report: ClassVar[str] = "min_foot_margin"
 
     def __post_init__(self) -> None:
         if not isinstance(self.foot, Foot):
             raise ValueError(f"FootConstraint.foot must be a robot.foot.Foot, got {type(self.foot).__name__}")
+        margin = self.margin
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not math.isfinite(margin) or margin < 0:
+            raise ValueError(f"FootConstraint.margin must be a non-negative number of metres, got {margin!r}")
+        if margin >= min(self.foot.a01, self.foot.a02):
+            raise ValueError(f"FootConstraint.margin {margin:g} m leaves no sole: the foot reaches "
+                             f"{self.foot.a01:g} m ahead of the ankle and {self.foot.a02:g} m behind it")
+        object.__setattr__(self, "margin", float(margin))
 
     def parameters(self, nq: int) -> dict[str, int]:
         return {k: 1 for k in Foot.names()}
@@ -70,7 +82,7 @@ class FootConstraint(Constraint):
         return self.foot.values()
 
     def structure(self) -> tuple:
-        return ("FootConstraint", self.name, self.joint)
+        return ("FootConstraint", self.name, self.joint, self.margin)
 
     def row_names(self, size: int) -> list[str]:
         return list(MARGINS) if size == len(MARGINS) else super().row_names(size)
@@ -81,15 +93,16 @@ class FootConstraint(Constraint):
 
     def expression(self, at, p):
         ft, fn = at.base_reaction[0], at.base_reaction[1]
-        return margins(at.u[self.joint], ft, fn, p["a01"], p["a02"], p["mu"])
+        return margins(at.u[self.joint], ft, fn, p["a01"] - self.margin, p["a02"] - self.margin, p["mu"])
 
     def to_dict(self) -> dict:
         return {"type": "FootConstraint", "module": __name__, "foot": asdict(self.foot), "joint": self.joint,
-                "name": self.name}
+                "name": self.name, "margin": self.margin}
 
     @classmethod
     def from_dict(cls, data: dict) -> "FootConstraint":
-        return cls(foot=Foot(**data.get("foot", {})), joint=data.get("joint", 0), name=data.get("name", "foot"))
+        return cls(foot=Foot(**data.get("foot", {})), joint=data.get("joint", 0), name=data.get("name", "foot"),
+                   margin=data.get("margin", 0.0))
 
 
 #: Weights and contacts of the four benchmark tasks: (start, goal, active contacts, weights).

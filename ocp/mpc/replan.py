@@ -50,6 +50,7 @@ import time
 
 import numpy as np
 
+from ocp import engines
 from ocp.mpc.rti import DAMPING, RealTimeIteration, rti_qpsol
 from ocp.fidelity import simulate
 from ocp.formulation import joint_bounds
@@ -306,8 +307,11 @@ def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon:
                 settle: float = SETTLE, sample: float = simulate.SAMPLE,
                 tol: float = simulate.TOL, open_loop: bool = True, log=None, mode: str = "ipopt",
                 qpsol: str | None = None, hessian: str = "cost", damping: float = DAMPING,
-                fallbacks: tuple[str, ...] = FALLBACKS, qpsol_options: dict | None = None) -> dict[str, Result]:
-    """Simulate ``plan`` under ``push`` re-planned every period, and (``open_loop``) replayed.
+                fallbacks: tuple[str, ...] = FALLBACKS, qpsol_options: dict | None = None,
+                engine: str = "simulator") -> dict[str, Result]:
+    """Run ``plan`` on the plant ``engine`` (:data:`ocp.engines.ENGINES`: our simulator, or
+    MuJoCo with real feet, measuring its joints) under ``push``, re-planned every period, and
+    (``open_loop``) replayed.
 
     ``mode`` is "ipopt" (a full re-solve every period) or "rti" (one SQP step with ``qpsol`` on
     the ``hessian`` with ``qpsol_options``, and ``fallbacks`` where its QP fails: :class:`Replanner`).
@@ -322,22 +326,21 @@ def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon:
         raise ValueError(f"settle must be >= 0 s, got {settle}")
     task = plan.definition
     inactive = plan.options.get("inactive", "minimal")
-    sim = simulate.Simulation(model, task, push=push, inactive=inactive, sample=sample, tol=tol)
-    x0 = np.concatenate([plan.q[0], plan.v[0]])
+    options = {"sample": sample, "tol": tol} if engine == "simulator" else {}
+    plant = engines.plant(engine, model, task, plan=plan, push=push, inactive=inactive, **options)
     period = task.T / task.N
     duration = task.T + settle
     out = {}
-    controller = Replanner(plan, model, horizon=horizon, log=log, mode=mode, qpsol=qpsol, hessian=hessian,
-                           damping=damping, fallbacks=fallbacks, qpsol_options=qpsol_options)
+    replanner = Replanner(plan, model, horizon=horizon, log=log, mode=mode, qpsol=qpsol, hessian=hessian,
+                          damping=damping, fallbacks=fallbacks, qpsol_options=qpsol_options)
     if log:
-        how = "Ipopt" if mode == "ipopt" else f"one SQP step, {hessian} Hessian, {controller.rti.qpsol}"
-        log(f"closed loop: {task.name}, {'no push' if push is None else push.describe()}, re-planning every "
-            f"{1000 * period:.0f} ms ({how}, horizon {controller.horizon} intervals)")
-    trace = simulate.run(sim, x0, controller, period, duration, log=log)
-    out["closed_loop"] = simulate.to_result(sim, trace, extra={"mpc": controller.report()})
+        how = "Ipopt" if mode == "ipopt" else f"one SQP step, {hessian} Hessian, {replanner.rti.qpsol}"
+        log(f"closed loop on the {engine}: {task.name}, {'no push' if push is None else push.describe()}, re-planning every "
+            f"{1000 * period:.0f} ms ({how}, horizon {replanner.horizon} intervals)")
+    out["closed_loop"] = plant.run(plan.q[0], plan.v[0], replanner, period, duration, log=log,
+                                   extra=lambda: {"mpc": replanner.report()})
     if open_loop:
-        trace = simulate.run(sim, x0, OpenLoop(plan), period, duration)
-        out["open_loop"] = simulate.to_result(sim, trace)
+        out["open_loop"] = plant.run(plan.q[0], plan.v[0], OpenLoop(plan), period, duration)
         if log:
             log(f"open loop: {summary(out['open_loop'])}")
     if log:

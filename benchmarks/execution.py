@@ -1,0 +1,107 @@
+"""The four reference motions executed in MuJoCo with real feet: open loop, feedback on the plan,
+re-planned (RTI); and a static posture's contact forces against the plan's contact law.
+
+    python benchmarks/execution.py [--tasks NAME ...] [--margin M] [--plans DIR]
+
+Each task is planned at N = 200 (the closed loop's 25 ms period) with the feet's centre of
+pressure ``--margin`` m inside the sole (0.02 by default; 0 is the thesis's foot constraint),
+then run on MuJoCo over T + 1 s. Prints the tables and writes them as BENCHMARKS.md's section
+"execution".
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import robot
+from ocp import mpc, strategies
+from ocp.engines.execute import Hold, execute
+from ocp.engines.mujoco import MujocoPlant
+from ocp.humanoid.tasks import TASK_NAMES, FootConstraint, humanoid_task
+from ocp.result import Result
+
+sys.path.insert(0, str(Path(__file__).parent))
+from sections import machine, write_section  # noqa: E402
+
+
+def _row(task, how, run):
+    sim, engine = run.validation["simulation"], run.validation["engine"]
+    failure = sim["failure"]
+    failed = "-" if failure is None else f"{failure['time']:.2f} s: {failure['what']}"
+    times = run.validation.get("mpc") or {}
+    replans = f"{1000 * times['p50']:.0f} / {1000 * times['p95']:.0f}" if times else "-"
+    return (f"| {task} | {how} | {'yes' if run.success else 'no'} | {failed} | "
+            f"{math.degrees(engine['worst_tilt']):.2f} | {1000 * engine['worst_slip']:.1f} | {replans} |")
+
+
+def static_table(model) -> list[str]:
+    """Each lying posture held still 1.5 s: the supports' normal forces, law against MuJoCo."""
+    lines = ["| posture | point | law F_n (N) | MuJoCo F_n (N) | MuJoCo F_t (N) |", "| --- | --- | --- | --- | --- |"]
+    for name, end in (("supine_to_standing", "start"), ("prone_to_standing", "start")):
+        task = humanoid_task(name)
+        q = np.array(getattr(task, end))
+        heights = np.array(model.points(q))[1]
+        run = MujocoPlant(model, task).run(q, np.zeros(model.nq), Hold(model, task, q),
+                                           0.002, 1.5)
+        held = run.forces[-100:].mean(axis=0)
+        for point in (*task.contacts, "ankle"):
+            k = model.point_index(point)
+            law = float(np.array(task.contact.forces(heights[k], 0.0))[1]) if point != "ankle" else float("nan")
+            lines.append(f"| {name.split('_')[0]} | {point if point != 'ankle' else 'sole'} | "
+                         f"{'balance' if point == 'ankle' else f'{law:.0f}'} | {held[k, 1]:.0f} | {held[k, 0]:.0f} |")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", nargs="+", default=list(TASK_NAMES), choices=TASK_NAMES)
+    parser.add_argument("--margin", type=float, default=0.02)
+    parser.add_argument("--modes", nargs="+", default=["open_loop", "feedback", "rti"])
+    parser.add_argument("--plans", type=Path, default=None,
+                        help="a folder to keep the plans in and take them from on the next run")
+    args = parser.parse_args()
+    model = robot.humanoid("pinocchio")
+    lines = [f"## Plans executed in MuJoCo with real feet (`python benchmarks/execution.py`, {time.strftime('%Y-%m-%d')})",
+             "", f"{machine()}. Each task planned at N = 200 with the feet's centre of pressure {args.margin:g} m "
+             "inside the sole, run on MuJoCo (a foot free in the plane) over T + 1 s: the plan's torques (open "
+             "loop), plus a PD on the plan (feedback), re-planned every 25 ms by one SQP step with a PD between "
+             "re-plans (rti). A run reaches the goal with every joint within 2 deg, rates under 0.05 rad/s, the "
+             "foot within 1 deg of flat and 5 mm of where it started.", "",
+             "| task | controller | reaches the goal | failure | worst tilt (deg) | worst slip (mm) | re-plan p50 / p95 (ms) |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for name in args.tasks:
+        base = humanoid_task(name).with_options(N=200)
+        feet = tuple(dataclasses.replace(t, margin=args.margin) if isinstance(t, FootConstraint) else t
+                     for t in base.constraints)
+        task = dataclasses.replace(base, constraints=feet)
+        kept = args.plans / f"{name}_margin_{args.margin:g}" if args.plans else None
+        if kept and (kept / "result.json").is_file() and Result.load(kept).definition == task:
+            plan = Result.load(kept)
+        else:
+            plan = strategies.solve(task, model=model, fidelity=False)
+            if kept:
+                plan.save(kept)
+        print(plan.summary(), flush=True)
+        for how in args.modes:
+            if how == "rti":
+                run = mpc.closed_loop(plan, model, engine="mujoco", mode="rti", open_loop=False)["closed_loop"]
+            else:
+                run = execute(plan, model, engine="mujoco", controller=how, settle=1.0)
+            lines.append(_row(name, how.replace("_", " "), run))
+            print(lines[-1], flush=True)
+    lines += ["", "Static postures held still (the plan's static torques and a PD), the last 0.2 s of 1.5 s:", ""]
+    lines += static_table(model)
+    text = "\n".join(lines) + "\n"
+    print(text)
+    print(f"wrote {write_section('execution', text)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -23,7 +23,7 @@ import numpy as np
 import robot
 from ocp import mpc, strategies
 from ocp.engines.execute import Hold, execute
-from ocp.engines.mujoco import MujocoPlant
+from ocp.engines.mujoco import FOOT_MARGIN, MujocoPlant
 from ocp.humanoid.tasks import TASK_NAMES, FootConstraint, humanoid_task
 from ocp.result import Result
 
@@ -62,7 +62,7 @@ def static_table(model) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=list(TASK_NAMES), choices=TASK_NAMES)
-    parser.add_argument("--margin", type=float, default=0.02)
+    parser.add_argument("--margin", type=float, default=FOOT_MARGIN)
     parser.add_argument("--modes", nargs="+", default=["open_loop", "feedback", "rti"])
     parser.add_argument("--plans", type=Path, default=None,
                         help="a folder to keep the plans in and take them from on the next run")
@@ -76,6 +76,9 @@ def main() -> None:
              "foot within 1 deg of flat and 5 mm of where it started.", "",
              "| task | controller | reaches the goal | failure | worst tilt (deg) | worst slip (mm) | re-plan p50 / p95 (ms) |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
+    uses = ["", "How the plans use the foot (the removed foot of §3.6, the plan's base reaction and ankle torque):", "",
+            "| task | largest planned \\|F_t\\| / F_n | planned centre of pressure (m, toe < 0) | smallest F_n (N) |",
+            "| --- | --- | --- | --- |"]
     for name in args.tasks:
         base = humanoid_task(name).with_options(N=200)
         feet = tuple(dataclasses.replace(t, margin=args.margin) if isinstance(t, FootConstraint) else t
@@ -89,6 +92,10 @@ def main() -> None:
             if kept:
                 plan.save(kept)
         print(plan.summary(), flush=True)
+        force = plan.base_reaction
+        cop = plan.u[:, 0] / force[:, 1]
+        uses.append(f"| {name} | {np.max(np.abs(force[:, 0]) / force[:, 1]):.3f} | {cop.min():.3f} to {cop.max():.3f} | "
+                    f"{force[:, 1].min():.0f} |")
         for how in args.modes:
             if how == "rti":
                 run = mpc.closed_loop(plan, model, engine="mujoco", mode="rti", open_loop=False)["closed_loop"]
@@ -96,11 +103,14 @@ def main() -> None:
                 run = execute(plan, model, engine="mujoco", controller=how, settle=1.0)
             lines.append(_row(name, how.replace("_", " "), run))
             print(lines[-1], flush=True)
+    lines += uses
     lines += ["", "Static postures held still (the plan's static torques and a PD), the last 0.2 s of 1.5 s:", ""]
     lines += static_table(model)
     text = "\n".join(lines) + "\n"
     print(text)
-    print(f"wrote {write_section('execution', text)}")
+    # the default margin's run is the section the README quotes; any other margin's is a section of its own
+    name = "execution" if args.margin == FOOT_MARGIN else f"execution-margin-{args.margin:g}"
+    print(f"wrote {write_section(name, text)}")
 
 
 if __name__ == "__main__":

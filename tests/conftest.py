@@ -1,5 +1,5 @@
-"""Shared test setup: a seeded generator, both backends of the humanoid, reference URDFs, and a
-disk to fill."""
+"""Shared test setup: a seeded generator, both backends of the humanoid, a short task to follow,
+reference URDFs, and a disk to fill."""
 
 from __future__ import annotations
 
@@ -30,6 +30,29 @@ def models() -> dict[str, robot.Model]:
 @pytest.fixture(scope="session", params=robot.BACKENDS)
 def model(request, models) -> robot.Model:
     return models[request.param]
+
+
+@pytest.fixture(scope="session")
+def raise_arms():
+    """Makes the task of a short plan to follow: standing, raising the arms by 40 degrees in 1 s,
+    N = 20; ``margin`` (m) keeps the feet's centre of pressure inside the sole (for MuJoCo)."""
+    import dataclasses
+
+    from ocp.humanoid import foot_of, humanoid_task
+    from robot import postures
+
+    base = humanoid_task("supine_to_standing")
+    raised = np.array(base.goal)
+    raised[3] += np.radians(40)
+    goal, _ = postures.nearest_feasible(robot.humanoid("closed_form"), raised, base.contacts, base.contact,
+                                        foot_of(base))
+    task = base.with_options(name="raise_arms", start=base.goal, goal=tuple(goal), N=20, T=1.0)
+
+    def make(margin: float = 0.0):
+        return dataclasses.replace(task, constraints=tuple(dataclasses.replace(t, margin=margin)
+                                                           for t in task.constraints))
+
+    return make
 
 
 @pytest.fixture(scope="session")

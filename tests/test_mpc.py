@@ -9,7 +9,7 @@ import pytest
 import robot
 from ocp import mpc
 from ocp.cli import BAD_INPUT, main
-from ocp.humanoid import foot_of, humanoid_task
+from ocp.humanoid import humanoid_task
 from ocp.inputs import Boundary, Guess, Values
 from ocp.problem import Problem
 from ocp.result import Result
@@ -18,17 +18,9 @@ from ocp.transcriptions import Midpoint
 
 
 @pytest.fixture(scope="module")
-def plan():
-    """Standing, raising the arms by 40 degrees in 1 s, N = 20: a short plan to follow."""
-    from robot import postures
-
-    base = humanoid_task("supine_to_standing")
-    raised = np.array(base.goal)
-    raised[3] += np.radians(40)
-    goal, _ = postures.nearest_feasible(robot.humanoid("closed_form"), raised, base.contacts, base.contact,
-                                        foot_of(base))
-    task = base.with_options(name="raise_arms", start=base.goal, goal=tuple(goal), N=20, T=1.0)
-    result = Problem(task, model=robot.humanoid("pinocchio")).solve()
+def plan(raise_arms):
+    """The raise-arms task planned."""
+    result = Problem(raise_arms(), model=robot.humanoid("pinocchio")).solve()
     assert result.success, result.summary()
     return result
 

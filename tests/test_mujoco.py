@@ -87,19 +87,9 @@ def test_a_static_posture_bears_on_mujoco_s_floor_as_on_the_contact_law(name):
 
 
 @pytest.fixture(scope="module")
-def plan():
-    """Standing, raising the arms by 40 degrees in 1 s with the centre of pressure 2 cm inside the sole."""
-    from robot import postures
-
-    base = humanoid_task("supine_to_standing")
-    raised = np.array(base.goal)
-    raised[3] += np.radians(40)
-    goal, _ = postures.nearest_feasible(robot.humanoid("closed_form"), raised, base.contacts, base.contact,
-                                        foot_of(base))
-    feet = tuple(dataclasses.replace(t, margin=0.02) for t in base.constraints)
-    task = base.with_options(name="raise_arms", start=base.goal, goal=tuple(goal), N=20, T=1.0)
-    task = dataclasses.replace(task, constraints=feet)
-    result = Problem(task, model=robot.humanoid("pinocchio")).solve()
+def plan(raise_arms):
+    """The raise-arms task planned with the centre of pressure 2 cm inside the sole."""
+    result = Problem(raise_arms(margin=0.02), model=robot.humanoid("pinocchio")).solve()
     assert result.success, result.summary()
     return result
 

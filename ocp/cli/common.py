@@ -99,3 +99,25 @@ def _identity(path) -> tuple[int, int] | None:
 
 
 TASK_HELP = "a built-in task's name (see `getup tasks`) or a .toml task file"
+
+
+def with_foot_margin(task, margin: float, given: bool):
+    """``task`` with its feet's centre-of-pressure margin (m); a margin asked of a task without the
+    humanoid's feet is an error, the default one is left out."""
+    import dataclasses
+    import math
+
+    from ocp.humanoid.tasks import FootConstraint
+
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ValueError(f"--foot-margin must be a non-negative number of metres, got {margin}")
+    if not any(isinstance(t, FootConstraint) for t in task.constraints):
+        if given and margin:
+            raise ValueError(f"--foot-margin: the task {task.name} has no feet (no foot constraint)")
+        return task
+    try:
+        terms = tuple(dataclasses.replace(t, margin=margin) if isinstance(t, FootConstraint) else t
+                      for t in task.constraints)
+    except ValueError as err:
+        raise ValueError(f"--foot-margin: {err}") from None
+    return dataclasses.replace(task, constraints=terms)

@@ -8,14 +8,13 @@ import sys
 
 from ocp import mpc
 from ocp.cli.common import (DID_NOT_CONVERGE, TASK_HELP, _folder, _positive_float, _positive_int, _writing,
-                            defaults_of, pseudo_static_default)
+                            defaults_of, pseudo_static_default, with_foot_margin)
+from ocp.engines.mujoco import FOOT_MARGIN
 from ocp.storage import staged
 from robot import BACKENDS, DEFAULT_BACKEND, HumanoidParams
 
 MPC_OUTPUTS = frozenset({"plan", "closed_loop", "open_loop", "tracking.png", "resolve_times.png", "animation.html",
                          "foot.png", "contact_forces.png"})
-#: m: how far inside the sole's ends a plan for MuJoCo's real foot keeps its centre of pressure.
-MUJOCO_FOOT_MARGIN = 0.02
 #: Intervals of a built-in task's plan: its re-plan period is T / N (25 ms over 5 s).
 BUILTIN_INTERVALS = 200
 
@@ -58,7 +57,7 @@ def add_parser(sub) -> None:
                              "margins) or mujoco (MuJoCo, a foot free in the plane, measured joints) (default simulator)")
     parser.add_argument("--foot-margin", type=float, default=None, metavar="M",
                         help="m: the plan keeps the feet's centre of pressure this far inside the sole's ends "
-                             f"(default {MUJOCO_FOOT_MARGIN:g} with --engine mujoco, 0 on the simulator; a task "
+                             f"(default {FOOT_MARGIN:g} with --engine mujoco, 0 on the simulator; a task "
                              "with the humanoid's feet only)")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write only the Results")
     parser.set_defaults(run=run, output_of=lambda args: args.out)
@@ -77,8 +76,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--push {push.link}: {err}") from None
     N = args.N or (BUILTIN_INTERVALS if catalog.kind(args.task) == "builtin" else task.N)
     task = task.with_options(N=N, **({} if args.T is None else {"T": args.T}))
-    margin = args.foot_margin if args.foot_margin is not None else (MUJOCO_FOOT_MARGIN if args.engine == "mujoco" else 0.0)
-    task = _with_foot_margin(task, margin, given=args.foot_margin is not None)
+    margin = args.foot_margin if args.foot_margin is not None else (FOOT_MARGIN if args.engine == "mujoco" else 0.0)
+    task = with_foot_margin(task, margin, given=args.foot_margin is not None)
     if args.horizon is not None and args.horizon > task.N:
         raise ValueError(f"--horizon {args.horizon} is longer than the task's {task.N} intervals")
     if not (math.isfinite(args.settle) and args.settle >= 0):
@@ -127,24 +126,3 @@ def run(args: argparse.Namespace) -> int:
         return DID_NOT_CONVERGE
     return 0
 
-
-def _with_foot_margin(task, margin: float, given: bool):
-    """``task`` with its feet's centre-of-pressure margin (m); a margin asked of a task without the
-    humanoid's feet is an error, the default one is left out."""
-    import dataclasses
-    import math
-
-    from ocp.humanoid.tasks import FootConstraint
-
-    if not (math.isfinite(margin) and margin >= 0):
-        raise ValueError(f"--foot-margin must be a non-negative number of metres, got {margin}")
-    if not any(isinstance(t, FootConstraint) for t in task.constraints):
-        if given and margin:
-            raise ValueError(f"--foot-margin: the task {task.name} has no feet (no foot constraint)")
-        return task
-    try:
-        terms = tuple(dataclasses.replace(t, margin=margin) if isinstance(t, FootConstraint) else t
-                      for t in task.constraints)
-    except ValueError as err:
-        raise ValueError(f"--foot-margin: {err}") from None
-    return dataclasses.replace(task, constraints=terms)

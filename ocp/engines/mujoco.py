@@ -49,6 +49,9 @@ RADIUS = 0.02  # m: every contact sphere's radius, and how far below y = 0 the f
 #: height where the plan's contact law carries 288 N (its supports carry 200 to 400 N at rest), so
 #: that a point resting on MuJoCo's floor reads as about as loaded to a re-plan as it was planned.
 TOUCH = 0.005
+#: m: how far inside the sole's ends a plan for this foot keeps its centre of pressure
+#: (``FootConstraint.margin``; the default of ``getup mpc --engine mujoco``): the plans ride the edge.
+FOOT_MARGIN = 0.02
 FOOT_MASS = 1.0  # kg: the foot's (about 1.4 % of the body's 71 kg; the plan has none)
 FOOT_THICKNESS = 2 * RADIUS  # m: the sole's box, for its inertia
 TIMESTEP = 0.001  # s

@@ -66,6 +66,10 @@ MODES = ("ipopt", "rti")
 #: What an RTI period does when its QP fails, in order (see the module).
 FALLBACKS = ("damping", "ipopt", "previous")
 DAMPING_RETRIES = (10.0, 100.0)  # the damping's factors tried by the "damping" fallback
+#: A re-plan still unconverged after this many Ipopt iterations has failed (its fallbacks, or the
+#: run's end, follow): the README's supine -> standing closed loop takes 6 at p50 and 18 at most,
+#: and one that needs hundreds (MuJoCo's state far from the model's) would be minutes late.
+REPLAN_MAX_ITER = 100
 
 
 def clocked(scheme):
@@ -163,7 +167,8 @@ class Replanner:
         self.task = task.with_options(N=self.horizon, T=self.horizon * self.dt)
         self.problem = Problem(self.task, model, transcription=clocked(plan.transcription),
                                contacts=contacts or plan.options.get("contacts", "augmented"),
-                               inactive=inactive or plan.options.get("inactive", "minimal"))
+                               inactive=inactive or plan.options.get("inactive", "minimal"),
+                               ipopt={"max_iter": REPLAN_MAX_ITER})
         self.lower, self.upper = joint_bounds(model, self.task)
         self.log = log
         self.previous: dict | None = None  # the last re-plan's iterate

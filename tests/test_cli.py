@@ -534,3 +534,10 @@ def test_mpc_of_a_task_file(tmp_path):
     for name in ("closed_loop", "open_loop"):
         assert Result.load(out / name).model["name"] == "cartpole"
     assert {"tracking.png", "resolve_times.png", "animation.html"} <= set(os.listdir(out))
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly():
+    """`getup tasks | true`: the pipe's reader closes at once; no traceback, the shell's code 141."""
+    out = subprocess.run(f"{sys.executable} -m ocp.cli tasks | true; exit ${{PIPESTATUS[0]}}", shell=True,
+                         executable="/bin/bash", capture_output=True, text=True, timeout=120)
+    assert out.returncode == 141 and out.stderr == "", out.stderr

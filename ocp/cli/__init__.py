@@ -9,12 +9,14 @@ written, marked FAILED), 2 bad input, 3 the output could not be written, 130 int
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from ocp.cli import check, execute, mpc, plot, report, show, solve, sweep, tasks
 from ocp.cli.common import BAD_INPUT, CANNOT_WRITE, DID_NOT_CONVERGE, INTERRUPTED, _identity
 from ocp.storage import OutputError
 
+BROKEN_PIPE = 141  # what a shell reports for a program its pipe's reader closed (128 + SIGPIPE)
 #: The subcommands, in the order `getup --help` lists them; each module has add_parser(sub) and run(args).
 SUBCOMMANDS = (report, tasks, solve, plot, check, show, sweep, mpc, execute)
 
@@ -40,6 +42,9 @@ def main(argv: list[str] | None = None) -> int:
     before = _identity(out) if out else None
     try:
         return args.run(args)
+    except BrokenPipeError:  # the reader went away (`getup tasks | head`): nothing left to say to it
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so that exiting flushes nowhere
+        return BROKEN_PIPE
     except KeyboardInterrupt:
         where = ""
         if out:

@@ -1,23 +1,27 @@
 """The thesis's claim (Section 2.3): collocation "approximately five times faster than multiple
 shooting (with a comparable precision)", measured on the four tasks.
 
-For each task (Pinocchio backend, PS+D, augmented, minimal, N = 100):
+For each task (Pinocchio backend, PS+D, augmented, minimal, N = 100), side by side in one run:
 
 - the stiffness of the dynamics along the midpoint solution: the eigenvalue of largest modulus
   of d(v, a)/d(q, v) with the contact law's forces (at every node and midpoint), and the
   longest step 2.785 / |lambda| for which the explicit RK4 is stable on it;
 - the midpoint rule at N = 100 (Ipopt time: median of --repeats) and refined until every
   interval re-integrates within --tol (all rounds' time, once);
-- direct multiple shooting with ERK4 at N = 100 with the default sub-steps (steps of at most
-  0.8 ms, ``MultipleShooting.max_step``), --ms-repeats runs (one by default: each takes minutes).
+- Hermite-Simpson at N = 100 (median of --repeats);
+- direct multiple shooting at N = 100 with each of --integrators and its default sub-steps
+  (RK4: steps of at most 0.8 ms, for stability; Radau IIA: of at most 50 ms, for accuracy),
+  --ms-repeats runs each. An RK4 solve takes 15 to 60 minutes here: without rk4 in
+  --integrators its cell is copied from the section already in the output file (marked).
 
-Writes its section of BENCHMARKS.md.
+Every cell: iterations / Ipopt time (both phases) / largest interval re-integration error
+(mrad, CVODES: ``ocp.fidelity``). Prints the table and writes its section of --out.
 
-    python benchmarks/shooting.py [--repeats 3] [--ms-repeats 1] [--N 100] [--tol 1e-3] [--tasks ...] [--merge]
+    python benchmarks/shooting.py [--repeats 3] [--ms-repeats 1] [--N 100] [--tol 1e-3] [--tasks ...]
+                                  [--integrators radau] [--out BENCHMARKS.md] [--merge]
 
-A shooting solve takes from minutes to an hour here: ``--merge`` keeps the rows of the tasks not
-run this time from the section already in BENCHMARKS.md, so that tasks can be run one by one
-(or side by side, one per core).
+``--merge`` keeps the rows of the tasks not run this time from the section already in --out,
+so that tasks can be run one by one.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import statistics
 import sys
 import time
 from datetime import date
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -39,12 +44,18 @@ from ocp.formulation import contact_points
 from ocp.humanoid import TASK_NAMES, humanoid_task
 from ocp.problem import Problem
 from ocp.strategies.refine import refine
+from ocp.transcriptions import MultipleShooting
+from ocp.transcriptions.multiple_shooting import MAX_STEP
 
 sys.path.insert(0, os.path.dirname(__file__))
 from sections import BENCHMARKS, machine, write_section  # noqa: E402
 
 #: The explicit RK4's stability interval on the negative real axis: h |lambda| < 2.785.
 RK4_REAL_LIMIT = 2.785
+SECTION = "shooting"
+HEADER = ["task", "\\|lambda\\| (1/s)", "RK4 step limit (ms)", "midpoint N = 100", "midpoint refined (intervals)",
+          "Hermite-Simpson N = 100", "multiple shooting RK4 (sub-steps)", "multiple shooting Radau IIA (steps)",
+          "Radau / midpoint", "Radau / refined", "cost: midpoint / HS / Radau"]
 
 
 def stiffest(model, result) -> float:
@@ -69,6 +80,22 @@ def stiffest(model, result) -> float:
     return largest
 
 
+def measured(problem, model, repeats: int):
+    """The last Result of ``repeats`` solves, with its fidelity check, and the median Ipopt time."""
+    times = []
+    for _ in range(repeats):
+        result = problem.solve()
+        times.append(result.solve_time)
+    result.validation["fidelity"] = fidelity.check(result, model, open_loop=False)
+    return result, statistics.median(times)
+
+
+def cell(result, seconds: float, extra: str = "") -> str:
+    error = 1000 * result.validation["fidelity"]["max_angle_error"]
+    failed = "" if result.success else " FAILED"
+    return f"{result.iterations} / {seconds:.1f} s / {error:.2g}{extra}{failed}"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3)
@@ -76,87 +103,97 @@ def main() -> int:
     parser.add_argument("--N", type=int, default=100)
     parser.add_argument("--tol", type=float, default=1e-3)
     parser.add_argument("--tasks", nargs="*", default=list(TASK_NAMES), choices=list(TASK_NAMES))
+    parser.add_argument("--integrators", nargs="*", default=["radau"], choices=list(MAX_STEP))
+    parser.add_argument("--out", type=Path, default=BENCHMARKS, help="the Markdown file whose section is written")
     parser.add_argument("--merge", action="store_true", help="keep the section's rows of the other tasks")
     args = parser.parse_args()
     model = robot.humanoid("pinocchio")
+    earlier = earlier_rk4(args.out)
     lines = []
     for name in args.tasks:
         task = humanoid_task(name).with_options(N=args.N)
         midpoint = Problem(task, model)
-        times = []
-        for _ in range(args.repeats):
-            reference = midpoint.solve()
-            reference.validation["fidelity"] = fidelity.check(reference, model)
-            times.append(reference.solve_time)
-        t_mid = statistics.median(times)
+        reference, t_mid = measured(midpoint, model, args.repeats)
         lam = stiffest(model, reference)
-        h = task.T / task.N
         t0 = time.perf_counter()
         refined = refine(midpoint, args.tol)
         t_refined = time.perf_counter() - t0
+        hs, t_hs = measured(Problem(task, model, transcription="hermite_simpson"), model, args.repeats)
 
-        shooting = Problem(task, model, transcription="multiple_shooting")
-        n = shooting.scheme.substeps
-        times, builds = [], []
-        for _ in range(args.ms_repeats):
+        shooting = {}
+        for integrator in args.integrators:
+            problem = Problem(task, model, transcription=MultipleShooting(integrator=integrator))
             t0 = time.perf_counter()
-            ms = shooting.solve()
-            ms.validation["fidelity"] = fidelity.check(ms, model)
-            builds.append(time.perf_counter() - t0 - ms.solve_time)
-            times.append(ms.solve_time)
-        t_ms = statistics.median(times)
-        dynamic = ms.phases[-1]
-        err = {k: 1000 * r.validation["fidelity"]["max_angle_error"] for k, r in
-               (("mid", reference), ("ref", refined), ("ms", ms))}
-        lines.append(
-            f"| {name} | {lam:.0f} | {1000 * RK4_REAL_LIMIT / lam:.2f} | {int(np.ceil(h * lam / RK4_REAL_LIMIT))} | "
-            f"{reference.iterations} / {t_mid:.2f} s / {err['mid']:.1f} | "
-            f"{refined.definition.N} / {t_refined:.1f} s / {err['ref']:.2f} | "
-            f"{n} | {ms.iterations} / {t_ms:.0f} s / {err['ms']:.2g} | "
-            f"{1000 * dynamic.wall_time / max(dynamic.iterations, 1):.0f} | {sum(ms.costs.values()):.0f} vs "
-            f"{sum(reference.costs.values()):.0f} | {ms.success} | {t_ms / t_mid:.0f}x / {t_ms / t_refined:.0f}x |")
+            problem.nlp(False)  # build (and compile) outside the timing
+            result, seconds = measured(problem, model, args.ms_repeats)
+            shooting[integrator] = (result, seconds, problem.scheme.substeps)
+            print(f"  {integrator}: {result.summary()}; build {time.perf_counter() - t0 - seconds:.1f} s",
+                  flush=True)
+        rk4 = (cell(*shooting["rk4"][:2], f" ({shooting['rk4'][2]})") if "rk4" in shooting
+               else earlier.get(name, "not run") + " †")
+        radau, t_radau, steps = shooting["radau"] if "radau" in shooting else (None, None, None)
+        costs = [sum(r.costs.values()) for r in (reference, hs, radau) if r is not None]
+        lines.append("| " + " | ".join([
+            name, f"{lam:.0f}", f"{1000 * RK4_REAL_LIMIT / lam:.2f}", cell(reference, t_mid),
+            cell(refined, t_refined, f" ({refined.definition.N})"), cell(hs, t_hs), rk4,
+            cell(radau, t_radau, f" ({steps})") if radau else "not run",
+            f"{t_radau / t_mid:.0f}x" if radau else "", f"{t_radau / t_refined:.1f}x" if radau else "",
+            " / ".join(f"{c:.0f}" for c in costs)]) + " |")
         print(lines[-1], flush=True)
-        print(f"  multiple shooting: {ms.summary()}; build {statistics.median(builds):.1f} s", flush=True)
-        write(args, lines)  # after each task: a solve takes up to an hour
+        write(args, lines)  # after each task: a task takes minutes
     return 0
 
 
-def kept_rows(tasks) -> list[str]:
-    """The rows of the shooting section in BENCHMARKS.md of the tasks not in ``tasks``."""
-    text = BENCHMARKS.read_text() if BENCHMARKS.exists() else ""
-    match = re.search(r"<!-- section shooting -->(.*?)<!-- end shooting -->", text, re.S)
-    rows = [line for line in (match.group(1).splitlines() if match else []) if line.startswith("| ")]
-    return [line for line in rows if line.split("|")[1].strip() in TASK_NAMES and line.split("|")[1].strip()
-            not in tasks]
+def section_rows(path: Path) -> tuple[list[str], list[str]]:
+    """The header cells and the task rows of the section in ``path`` (empty when there is none)."""
+    text = path.read_text() if path.exists() else ""
+    match = re.search(rf"<!-- section {SECTION} -->(.*?)<!-- end {SECTION} -->", text, re.S)
+    lines = match.group(1).splitlines() if match else []
+    header = next((line for line in lines if line.startswith("| task")), "")
+    rows = [line for line in lines if line.startswith("| ") and line.split("|")[1].strip() in TASK_NAMES]
+    return _cells(header), rows
+
+
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+
+
+def earlier_rk4(path: Path) -> dict[str, str]:
+    """Each task's RK4 cell in the section already in ``path`` (its column whose header names RK4)."""
+    header, rows = section_rows(path)
+    column = next((i for i, h in enumerate(header) if h.startswith("multiple shooting") and "RK4" in h), None)
+    if column is None:
+        return {}
+    return {_cells(row)[0]: _cells(row)[column].removesuffix(" †") for row in rows}
 
 
 def write(args, lines: list[str]) -> None:
     """The section with this run's rows (and the kept ones with --merge), in the tasks' order."""
-    rows = lines + (kept_rows(args.tasks) if args.merge else [])
+    kept = [row for row in section_rows(args.out)[1] if row.split("|")[1].strip() not in args.tasks]
+    rows = lines + (kept if args.merge else [])
     rows.sort(key=lambda line: TASK_NAMES.index(line.split("|")[1].strip()))
-    tasks = " ".join(args.tasks)
     command = (f"`python benchmarks/shooting.py --repeats {args.repeats} --ms-repeats {args.ms_repeats} --N {args.N} "
-               f"--tol {args.tol:g} --tasks {tasks}{' --merge' if args.merge else ''}`")
+               f"--tol {args.tol:g} --tasks {' '.join(args.tasks)} --integrators {' '.join(args.integrators)}"
+               f"{' --merge' if args.merge else ''}`")
     text = "\n".join([
         "## The thesis's claim: collocation five times faster than multiple shooting",
         "",
-        f"Rows from {command} (with --merge: one such run per task, the last) on {date.today()}; {machine()}.",
+        f"Rows from {command} on {date.today()}; {machine()}.",
         "Pinocchio backend, PS+D, augmented contacts, minimal, N = 100 (the multiple shooting's pseudo-static "
         "phase is the midpoint rule's). |lambda|: the largest eigenvalue modulus of d(v, a)/d(q, v) with the "
         "contact law's forces along the midpoint solution; the explicit RK4 is stable for steps under "
-        "2.785 / |lambda| (real negative eigenvalues: the friction law's damping mu F_n / xdot_ref on a hand). "
-        "Each cell: iterations / Ipopt time / largest interval re-integration error (mrad, CVODES). "
-        f"Midpoint time: median of {args.repeats}; refined: every round, once; shooting: median of "
-        f"{args.ms_repeats}. Ratio: shooting time over midpoint and over refined midpoint.",
+        "2.785 / |lambda|. Each cell: iterations / Ipopt time of both phases / largest interval re-integration "
+        f"error (mrad, CVODES). Midpoint and Hermite-Simpson: median time of {args.repeats}; refined: every "
+        f"round, once; multiple shooting: median of {args.ms_repeats}, with its sub-steps per interval in "
+        "parentheses (RK4: steps of at most 0.8 ms for stability; Radau IIA, 3 stages: of at most 50 ms, "
+        "chosen for accuracy). † RK4 not re-run: its cell is the earlier run's, from this file.",
         "",
-        "| task | \\|lambda\\| (1/s) | RK4 step limit (ms) | fewest stable sub-steps | midpoint N = 100 | "
-        "midpoint refined (intervals / time / error) | sub-steps | multiple shooting ERK4 | ms per iteration | "
-        "cost (shooting vs midpoint) | shooting converged | slower by |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| " + " | ".join(HEADER) + " |",
+        "| " + " | ".join("---" for _ in HEADER) + " |",
         *rows,
     ])
     print(text)
-    write_section("shooting", text)
+    write_section(SECTION, text, args.out)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ stages' gradient Function evaluated with p_j. Nothing new is differentiated or c
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -134,6 +134,11 @@ class Stage:
                                 ["z", "p", "d", "lam", "sigma"], ["hess"]),
         }
 
+    def solving(self, functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
+        """The Functions of (z, p, d) that :class:`BlockNLP` maps, from :meth:`functions` (compiled
+        or not): those themselves."""
+        return functions
+
     def readout(self, names=None) -> ca.Function:
         """All pieces at once: (Z (nz x count), p, D) -> each output (all, or ``names``), one
         column per piece."""
@@ -142,12 +147,124 @@ class Stage:
                           ["z", "p", "d"], names)
         return one.map(self.count)
 
+@dataclass
+class ImplicitStage(Stage):
+    """A stage whose constraints and cost also read hidden unknowns ``k``, fixed by ``r(k, z, p, d) = 0``
+    and solved by Newton's method inside each of its Functions (the stages of an implicit
+    integrator): the NLP sees only ``z``.
+
+    ``g``, ``c`` and ``outputs`` are SX expressions in ``k`` as well as ``z, p, d``. Their
+    derivatives in ``z`` come from the implicit function theorem at the Newton solution: with
+    dk/dz = -r_k^-1 r_z and S = [dk/dz; I],
+
+    - the Jacobian g_z + g_k dk/dz and the gradient c_z + (dk/dz)^T c_k;
+    - the Hessian S^T (d^2/dw^2 of sigma c + lam^T g + mu^T r) S, w = (k, z), with the adjoint
+      mu = -r_k^-T (sigma c + lam^T g)_k: the exact second derivative of the reduced Lagrangian.
+
+    The partial derivatives are SX Functions (what is compiled, :meth:`functions`); the linear
+    algebra that combines them is done numerically by :meth:`solving`, which wraps them, compiled
+    or not, into the Functions of (z, p, d) that :class:`BlockNLP` maps: casadi's ``newton``
+    rootfinder (with its line search) started at ``guess``, then the derivatives at its solution.
+
+    Attributes
+    ----------
+    k, r
+        SX symbols of the hidden unknowns and their residual (same size; r_k must be regular).
+    guess
+        SX expression in ``z, p, d``: where Newton's method starts.
+    newton
+        Options of the rootfinder.
+    """
+
+    k: ca.SX = None
+    r: ca.SX = None
+    guess: ca.SX = None
+    newton: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        k, z = self.k, self.z
+        self.lam, self.sigma = ca.SX.sym("lam", self.g.numel()), ca.SX.sym("sigma")
+        self.mu = ca.SX.sym("mu", k.numel())
+        self.partials = {name: ca.jacobian(expr, x) for name, expr, x in (
+            ("r_k", self.r, k), ("r_z", self.r, z), ("g_k", self.g, k), ("g_z", self.g, z))}
+        self.partials.update(c_k=ca.gradient(self.c, k), c_z=ca.gradient(self.c, z))
+        w = ca.vertcat(k, z)
+        self.second = ca.hessian(self.sigma * self.c + ca.dot(self.lam, self.g) + ca.dot(self.mu, self.r), w)[0]
+        # The reduced derivatives' sparsity: the same products on symbols of the partials' patterns.
+        sym = {name: ca.SX.sym(name, e.sparsity()) for name, e in self.partials.items()}
+        dk = -ca.solve(sym["r_k"], sym["r_z"])
+        self.jac = sym["g_z"] + ca.mtimes(sym["g_k"], dk)
+        S = ca.vertcat(dk, ca.SX.eye(z.numel()))
+        self.hess = ca.triu(ca.mtimes([S.T, ca.SX.sym("H", self.second.sparsity()), S]))
+
+    def functions(self) -> dict[str, ca.Function]:
+        """eval at a given k (inputs k, z, p, d), the partial derivatives ``first`` (r, g and c in k
+        and z) and ``second`` (the Hessian in w with lam, sigma and mu), the residual (k, [z; p; d])
+        -> r with its Jacobian (casadi's name ``jac_<residual>``, which a compiled residual looks
+        up) and the guess (z, p, d) -> k0."""
+        k, z, p, d, n = self.k, self.z, self.p, self.d, self.name
+        residual = ca.Function(f"{n}_residual", [k, ca.vertcat(z, p, d)], [self.r], ["k", "zpd"], ["r"])
+        at_k = ["k", "z", "p", "d"]
+        return {
+            "eval": ca.Function(f"{n}_eval_at_k", [k, z, p, d], [self.g, self.c], at_k, ["g", "c"]),
+            "first": ca.Function(f"{n}_first", [k, z, p, d], list(self.partials.values()), at_k, list(self.partials)),
+            "second": ca.Function(f"{n}_second", [k, z, p, d, self.lam, self.sigma, self.mu], [self.second],
+                                  at_k + ["lam", "sigma", "mu"], ["hess_w"]),
+            "residual": residual,
+            "residual_jacobian": residual.jacobian(),
+            "guess": ca.Function(f"{n}_guess", [z, p, d], [self.guess], ["z", "p", "d"], ["k0"]),
+        }
+
+    def solving(self, functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
+        """eval, grad, jac and hess of (z, p, d, ...) from :meth:`functions` (compiled or not)."""
+        z, p, d, k = self._solution(functions)
+        lam, sigma = ca.MX.sym("lam", self.lam.sparsity()), ca.MX.sym("sigma")
+        first = dict(zip(functions["first"].name_out(), functions["first"].call([k, z, p, d])))
+        r_k = ca.densify(first["r_k"])
+        dk = -ca.solve(r_k, ca.densify(first["r_z"]))
+        jac = first["g_z"] + ca.mtimes(first["g_k"], dk)
+        grad = first["c_z"] + ca.mtimes(dk.T, first["c_k"])
+        mu = -ca.solve(r_k.T, sigma * first["c_k"] + ca.mtimes(first["g_k"].T, lam))
+        S = ca.vertcat(dk, ca.MX.eye(self.z.numel()))
+        hess = ca.mtimes([S.T, functions["second"](k, z, p, d, lam, sigma, mu), S])
+        g, c = functions["eval"](k, z, p, d)
+        name, zpd = self.name, ["z", "p", "d"]
+        return {
+            "eval": ca.Function(f"{name}_eval", [z, p, d], [g, c], zpd, ["g", "c"]),
+            "grad": ca.Function(f"{name}_grad", [z, p, d], [grad], zpd, ["grad"]),
+            "jac": ca.Function(f"{name}_jac", [z, p, d], [_entries(jac, self.jac.sparsity())], zpd, ["jac"]),
+            "hess": ca.Function(f"{name}_hess", [z, p, d, lam, sigma], [_entries(hess, self.hess.sparsity())],
+                                zpd + ["lam", "sigma"], ["hess"]),
+        }
+
+    def readout(self, names=None) -> ca.Function:
+        names = list(self.outputs) if names is None else list(names)
+        z, p, d, n = self.z, self.p, self.d, self.name
+        outputs = ca.Function(f"{n}_readout_at_k", [self.k, z, p, d], [ca.vec(self.outputs[k]) for k in names])
+        Z, P, D, k = self._solution(self.functions())
+        return ca.Function(f"{n}_readout", [Z, P, D], outputs.call([k, Z, P, D]), ["z", "p", "d"], names).map(self.count)
+
+    def _solution(self, functions: dict[str, ca.Function]) -> tuple[ca.MX, ...]:
+        """MX symbols z, p, d and Newton's solution k of r(k, z, p, d) = 0 from the guess."""
+        z, p, d = (ca.MX.sym(label, s.sparsity()) for label, s in (("z", self.z), ("p", self.p), ("d", self.d)))
+        newton = ca.rootfinder(f"{self.name}_newton", "newton", functions["residual"], self.newton)
+        return z, p, d, newton(functions["guess"](z, p, d), ca.vertcat(z, p, d))
+
+
+def _entries(matrix: ca.MX, sparsity: ca.Sparsity) -> ca.MX:
+    """The entries of ``matrix`` at the nonzeros of ``sparsity``, in its (column-major) order, as a column."""
+    rows, cols = sparsity.get_triplet()
+    return ca.vec(ca.densify(matrix))[[int(r + c * sparsity.size1()) for r, c in zip(rows, cols)]]
+
+
 def _check_linear(stage: Stage, weights: np.ndarray) -> None:
     """Budgets rely on a stage's cost being linear in the weights and its constraints free of them."""
     w = ca.vertcat(*[stage.p[int(k)] for k in weights])
     quadratic = ca.jacobian(ca.gradient(stage.c, w), w)
     at_zero = ca.substitute(stage.c, w, ca.DM.zeros(w.numel()))
-    if quadratic.nnz() or not at_zero.is_zero() or ca.depends_on(stage.g, w):
+    hidden = getattr(stage, "r", None)  # an implicit stage's residual fixes k whatever the weights
+    if quadratic.nnz() or not at_zero.is_zero() or ca.depends_on(stage.g, w) or (
+            hidden is not None and ca.depends_on(hidden, w)):
         raise ValueError(f"stage {stage.name!r}: budgets need costs linear in their weights and constraints "
                          "without them")
 
@@ -200,7 +317,7 @@ class BlockNLP:
         self.n_parameters = n_parameters + self.budget_rows * weights.size
         p_all = ca.MX.sym("p", self.n_parameters)
         p = p_all[:n_parameters]
-        self.functions = functions or {s.name: s.functions() for s in stages}
+        self.functions = {s.name: s.solving((functions or {}).get(s.name) or s.functions()) for s in stages}
         mapping = ("thread", parallel) if parallel > 1 else ("serial",)
         lam_f = ca.MX.sym("lam_f")
         n_rows = int(sum(s.g.numel() * s.count for s in stages))

@@ -19,15 +19,26 @@ from ocp.result import Result
 from ocp.transcriptions import TRANSCRIPTIONS, MultipleShooting
 from robot.contact import ContactModel
 
-PAIRS = [(t, c) for t in TRANSCRIPTIONS for c in FORMULATIONS]
+#: Every registered scheme by name, and multiple shooting with its other integrator.
+SCHEMES = {**{name: name for name in TRANSCRIPTIONS},
+           "multiple_shooting[rk4]": MultipleShooting(integrator="rk4")}
+PAIRS = [(t, c) for t in SCHEMES for c in FORMULATIONS]
 
 # Multiple shooting's explicit RK4 is stable only for steps under 2.785 / |lambda|: 0.8 ms on the
 # humanoid's stiff friction law, hundreds of sub-steps on the coarse grids of these tests. The
 # derivative check needs no stability (two sub-steps do); the humanoid solve takes a ten times
 # softer friction law (xdot_ref = 0.5 m/s), whose eigenvalues allow 8 ms steps, and 40 intervals
-# (over 20 its 250 ms intervals took 1161 iterations, over 40 under 200).
-DERIVATIVE_SCHEMES = {"multiple_shooting": MultipleShooting(substeps=2)}
-HUMANOID_SCHEMES = {"multiple_shooting": (MultipleShooting(max_step=8e-3), ContactModel(xdot_ref=0.5), 40)}
+# (over 20 its 250 ms intervals took 1161 iterations, over 40 under 200). The implicit Radau IIA
+# needs no softer law; two steps check the derivatives' chain through both, and one step per
+# interval of 250 ms solves the humanoid task (its accuracy is benchmarks/shooting.py's business).
+# Newton's method on Radau steps of a second from random points does not always converge: the
+# implicit scheme's derivatives are checked on intervals of 50 ms.
+DERIVATIVE_TASKS = {"multiple_shooting": {"N": 4, "T": 0.2}}  # with 4 steps of 12.5 ms
+DERIVATIVE_SCHEMES = {"multiple_shooting": MultipleShooting(substeps=4),
+                      "multiple_shooting[rk4]": MultipleShooting(substeps=2, integrator="rk4")}
+HUMANOID_SCHEMES = {"multiple_shooting": (MultipleShooting(substeps=1), None, 20),
+                    "multiple_shooting[rk4]": (MultipleShooting(max_step=8e-3, integrator="rk4"),
+                                               ContactModel(xdot_ref=0.5), 40)}
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +46,7 @@ def humanoid_results(models):
     task = humanoid_task("standing_to_supine")
     results = {}
     for pair in PAIRS:
-        scheme, contact, N = HUMANOID_SCHEMES.get(pair[0], (pair[0], None, 20))
+        scheme, contact, N = HUMANOID_SCHEMES.get(pair[0], (SCHEMES[pair[0]], None, 20))
         results[pair] = Problem(task.with_options(N=N), model=models["pinocchio"], transcription=scheme,
                                 contacts=pair[1]).solve(Values(contact=contact))
     return results
@@ -46,8 +57,8 @@ def humanoid_results(models):
 def test_assembled_derivatives_match_casadi_automatic_ones(models, rng, transcription, contacts, inactive):
     """Gradient, constraint Jacobian and Lagrangian Hessian gathered from the pieces equal
     casadi's own derivatives of the whole NLP, at a random point and random parameters."""
-    task = humanoid_task("supine_to_standing").with_options(N=4)
-    problem = Problem(task, model=models["closed_form"], transcription=DERIVATIVE_SCHEMES.get(transcription, transcription),
+    task = humanoid_task("supine_to_standing").with_options(**DERIVATIVE_TASKS.get(transcription, {"N": 4}))
+    problem = Problem(task, model=models["closed_form"], transcription=DERIVATIVE_SCHEMES.get(transcription, SCHEMES[transcription]),
                       contacts=contacts, inactive=inactive, compiled=False)
     nlp = problem.nlp(pseudo_static=False)
     block = nlp.block
@@ -73,7 +84,7 @@ def test_assembled_derivatives_match_casadi_automatic_ones(models, rng, transcri
 @pytest.mark.parametrize("transcription, contacts", PAIRS)
 def test_double_pendulum_swings_up(pendulum, transcription, contacts):
     model, task = pendulum
-    result = Problem(task, model=model, transcription=transcription, contacts=contacts).solve(pseudo_static=False)
+    result = Problem(task, model=model, transcription=SCHEMES[transcription], contacts=contacts).solve(pseudo_static=False)
     assert result.success, result.summary()
     tip = result.points[:, 1, 1]
     assert tip[0] == pytest.approx(-0.3) and tip[-1] == pytest.approx(0.3)

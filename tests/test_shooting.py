@@ -1,5 +1,5 @@
-"""Direct multiple shooting with ERK4 beyond the contract suite: its sub-steps, its integrator
-and the faithfulness of its plans."""
+"""Direct multiple shooting beyond the contract suite: its sub-steps, its integrators (ERK4 and
+Radau IIA) and the faithfulness of its plans."""
 
 from __future__ import annotations
 
@@ -19,7 +19,9 @@ from ocp.transcriptions import MultipleShooting, transcription
 
 def test_substeps_settle_from_the_longest_interval():
     task = humanoid_task("supine_to_standing")  # 100 intervals of 50 ms
-    assert Problem(task, robot.humanoid(), transcription="multiple_shooting").scheme.substeps == 63  # 50 / 0.8 ms, rounded up
+    rk4 = MultipleShooting(integrator="rk4")
+    assert Problem(task, robot.humanoid(), transcription=rk4).scheme.substeps == 63  # 50 / 0.8 ms, rounded up
+    assert MultipleShooting(integrator="radau").for_task(task).substeps == 1  # one 50 ms step is accurate enough
     uneven = task.with_options(N=3, grid=(0.0, 0.1, 0.5, 1.0))  # the longest interval is 2.5 s
     assert MultipleShooting(max_step=0.01).for_task(uneven).substeps == 250
     assert MultipleShooting(substeps=7).for_task(uneven).substeps == 7  # given ones are kept
@@ -27,7 +29,7 @@ def test_substeps_settle_from_the_longest_interval():
 
 def test_a_longer_horizon_than_built_for_is_refused():
     task = humanoid_task("standing_to_supine").with_options(N=10)
-    settled = MultipleShooting(max_step=0.05).for_task(task)
+    settled = MultipleShooting(max_step=0.05, integrator="rk4").for_task(task)
     settled.check(task)
     with pytest.raises(ValueError, match="T = 6 s gives Runge-Kutta steps of 60 ms, longer than max_step = 50 ms"):
         settled.check(task.with_options(T=6.0))
@@ -41,32 +43,39 @@ def test_a_longer_horizon_than_built_for_is_refused():
     ({"max_step": float("nan")}, "max_step must be a positive time"),
     ({"max_step": -1e-3}, "max_step must be a positive time"),
     ({"steps": 3}, "transcription 'multiple_shooting': .*steps"),
+    ({"integrator": "euler"}, "unknown integrator 'euler'; choose one of rk4, radau"),
 ])
 def test_bad_options_are_named(options, message):
     with pytest.raises(ValueError, match=message):
         transcription("multiple_shooting", **options)
 
 
-def test_the_substeps_are_part_of_the_structure(pendulum):
+def test_the_substeps_and_the_integrator_are_part_of_the_structure(pendulum):
     model, task = pendulum
-    two, three = (Problem(task, model=model, transcription=MultipleShooting(substeps=n), compiled=False)
-                  for n in (2, 3))
-    assert two._key(False) != three._key(False)
-    assert two.nlp(False) is not three.nlp(False)
+    two, three, rk4 = (Problem(task, model=model, transcription=scheme, compiled=False)
+                       for scheme in (MultipleShooting(substeps=2), MultipleShooting(substeps=3),
+                                      MultipleShooting(substeps=2, integrator="rk4")))
+    assert len({two._key(False), three._key(False), rk4._key(False)}) == 3
+    assert two.nlp(False) is not three.nlp(False) and two.nlp(False) is not rk4.nlp(False)
 
 
-def _interval(model, task, substeps):
-    """(q0, v0, u) -> the interval's end state by the scheme's own continuity constraint."""
-    problem = Problem(task, model=model, transcription=MultipleShooting(substeps=substeps), compiled=False)
+def _interval_stage(model, task, substeps, integrator):
+    problem = Problem(task, model=model, transcription=MultipleShooting(substeps=substeps, integrator=integrator),
+                      compiled=False)
     nlp = problem.nlp(pseudo_static=False)
     stage = next(s for s in nlp.stages if s.name == "interval")
-    p = nlp.form.spec.pack(nlp.form.parameter_values(task, problem.scheme.parameter_values(task)))
-    fn = ca.Function("continuity", [stage.z, stage.p, stage.d], [stage.outputs["continuity"]])
+    return stage, nlp.form.spec.pack(nlp.form.parameter_values(task, problem.scheme.parameter_values(task)))
+
+
+def _interval(model, task, substeps, integrator="rk4"):
+    """(q0, v0, u) -> the interval's end state by the scheme's own continuity constraint."""
+    stage, p = _interval_stage(model, task, substeps, integrator)
+    fn = stage.readout(["continuity"])  # Newton's solution first for an implicit integrator
     nq = model.nq
 
     def end(q0, v0, u):
         z = np.concatenate([q0, np.zeros(nq), v0, np.zeros(nq), u, np.zeros(stage.z.numel() - 5 * nq)])
-        return -np.array(fn(z, p, [0.0, 1.0])).ravel()  # x1 - F(x0, u) with x1 = 0
+        return -np.array(fn(z, p, [0.0, 1.0]))[:, 0]  # x1 - F(x0, u) with x1 = 0
 
     return end
 
@@ -94,24 +103,114 @@ def test_the_integrator_error_falls_as_the_fourth_power_of_the_step(pendulum, rn
     assert 10 < coarse / fine < 22  # 2^4 = 16 for a fourth-order method
 
 
-@pytest.mark.solve
-def test_its_plans_are_what_the_dynamics_produce(pendulum):
-    """The plan re-integrates (CVODES, ocp.fidelity) within a micro-radian, where the midpoint
-    rule's plan on the same grid is off by more than a milliradian. Both swing up with the same
-    torque and velocity costs; the shooting's acceleration cost integrates the true |a|^2 along
-    each interval, which is never below the midpoint rule's |dv / dt|^2 of the interval's mean
-    acceleration (Jensen), and here it is well above it (0.46 against 0.17)."""
+# The 3-stage Radau IIA tableau (Hairer and Wanner, Table IV.5.6), written out independently of
+# the scheme's own construction from the Radau points.
+SQRT6 = np.sqrt(6.0)
+RADAU_A = np.array([[(88 - 7 * SQRT6) / 360, (296 - 169 * SQRT6) / 1800, (-2 + 3 * SQRT6) / 225],
+                    [(296 + 169 * SQRT6) / 1800, (88 + 7 * SQRT6) / 360, (-2 - 3 * SQRT6) / 225],
+                    [(16 - SQRT6) / 36, (16 + SQRT6) / 36, 1 / 9]])
+
+
+def test_the_interval_is_radau_iia_on_the_forward_dynamics(pendulum, rng):
+    """Two Radau IIA steps in the first-order form X_r = x + h sum_j A_rj f(X_j), solved here by
+    numpy's Newton iteration with a finite-difference Jacobian; the step ends at X_3."""
     model, task = pendulum
-    shooting = Problem(task, model, transcription="multiple_shooting").solve(pseudo_static=False)
+    q0, v0, u = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2), rng.uniform(-2, 2, 2)
+    dt, n = task.T / task.N, 2
+    f = lambda x: np.concatenate([x[2:], np.array(model.forward_dynamics(x[:2], x[2:], u)).ravel()])  # noqa: E731
+
+    def stage_equations(X, x, h):
+        stages = X.reshape(3, 4)
+        slopes = np.array([f(stage) for stage in stages])
+        return (stages - x - h * RADAU_A @ slopes).ravel()
+
+    x, h = np.concatenate([q0, v0]), dt / n
+    for _ in range(n):
+        X = np.tile(x, 3)
+        for _ in range(20):
+            residual = stage_equations(X, x, h)
+            jacobian = np.column_stack([(stage_equations(X + e, x, h) - stage_equations(X - e, x, h)) / 2e-7
+                                        for e in 1e-7 * np.eye(12)])
+            X = X - np.linalg.solve(jacobian, residual)
+        x = X[-4:]
+    np.testing.assert_allclose(_interval(model, task, n, "radau")(q0, v0, u), x, rtol=1e-10, atol=1e-10)
+
+
+def test_radau_error_falls_as_the_fifth_power_of_the_step(pendulum, rng):
+    model, task = pendulum
+    q0, v0, u = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2), rng.uniform(-2, 2, 2)
+    exact = _interval(model, task, 256)(q0, v0, u)  # RK4's error there is below 1e-13
+    coarse, fine = (np.abs(_interval(model, task, n, "radau")(q0, v0, u) - exact).max() for n in (2, 4))
+    assert 24 < coarse / fine < 40  # 2^5 = 32 for the 3-stage Radau IIA method (order 5)
+
+
+def _dense(sparsity, nonzeros):
+    return np.array(ca.densify(ca.DM(sparsity, np.asarray(nonzeros).ravel())))
+
+
+def test_radau_derivatives_match_finite_differences(models, rng):
+    """The implicit function theorem's gradient, Jacobian and Lagrangian Hessian of a humanoid
+    interval (two steps, the stiff contact law on the hand) against central differences of the
+    interval's own values and first derivatives."""
+    task = humanoid_task("supine_to_standing").with_options(N=100)
+    stage, p = _interval_stage(models["closed_form"], task, 2, "radau")
+    fns = stage.solving(stage.functions())
+    nq = 5
+    z = np.zeros(stage.z.numel())
+    z[:nq] = np.asarray(task.start) + 0.05 * rng.standard_normal(nq)
+    z[nq:2 * nq] = z[:nq] + 0.01 * rng.standard_normal(nq)
+    z[2 * nq:4 * nq] = 0.3 * rng.standard_normal(2 * nq)
+    z[4 * nq:5 * nq] = 20 * rng.standard_normal(nq)
+    z[5 * nq:] = 100 * rng.standard_normal(z.size - 5 * nq)
+    d = [0.3, 1.0]
+    lam, sigma = rng.standard_normal(stage.g.numel()), 0.7
+
+    def values(x):
+        g, c = fns["eval"](x, p, d)
+        return np.array(g).ravel(), float(c)
+
+    def lagrangian_gradient(x):
+        grad = np.array(fns["grad"](x, p, d)).ravel()
+        return sigma * grad + _dense(stage.jac.sparsity(), fns["jac"](x, p, d)).T @ lam
+
+    eps = 1e-6 * np.maximum(1.0, np.abs(z))
+    fd_jac, fd_grad, fd_hess = (np.zeros((stage.g.numel(), z.size)), np.zeros(z.size), np.zeros((z.size, z.size)))
+    for i in range(z.size):
+        e = np.zeros(z.size)
+        e[i] = eps[i]
+        (gp, cp), (gm, cm) = values(z + e), values(z - e)
+        fd_jac[:, i], fd_grad[i] = (gp - gm) / (2 * eps[i]), (cp - cm) / (2 * eps[i])
+        fd_hess[:, i] = (lagrangian_gradient(z + e) - lagrangian_gradient(z - e)) / (2 * eps[i])
+    jac = _dense(stage.jac.sparsity(), fns["jac"](z, p, d))
+    grad = np.array(fns["grad"](z, p, d)).ravel()
+    hess = _dense(stage.hess.sparsity(), fns["hess"](z, p, d, lam, sigma))
+    np.testing.assert_allclose(jac, fd_jac, rtol=1e-5, atol=1e-5 * np.abs(jac).max())
+    np.testing.assert_allclose(grad, fd_grad, rtol=1e-5, atol=1e-5 * np.abs(grad).max())
+    np.testing.assert_allclose(hess, np.triu(fd_hess), rtol=1e-4, atol=1e-5 * np.abs(hess).max())
+
+
+@pytest.mark.solve
+@pytest.mark.parametrize("integrator, faithful", [("rk4", 1e-6), ("radau", 1e-4)])
+def test_its_plans_are_what_the_dynamics_produce(pendulum, integrator, faithful):
+    """The plan re-integrates (CVODES, ocp.fidelity) within a micro-radian with RK4's 84 steps per
+    interval, within 0.1 mrad with Radau IIA's 2, where the midpoint rule's plan on the same grid
+    is off by more than a milliradian. All swing up with the same torque and velocity costs; the
+    shooting's acceleration cost integrates the true |a|^2 along each interval, which is never
+    below the midpoint rule's |dv / dt|^2 of the interval's mean acceleration (Jensen), and here it
+    is well above it (0.46 against 0.17)."""
+    model, task = pendulum
+    scheme = MultipleShooting(integrator=integrator)
+    shooting = Problem(task, model, transcription=scheme).solve(pseudo_static=False)
     midpoint = Problem(task, model).solve(pseudo_static=False)
     assert shooting.success and midpoint.success
-    assert fidelity.check(shooting, model)["max_angle_error"] < 1e-6
+    assert fidelity.check(shooting, model)["max_angle_error"] < faithful
     assert fidelity.check(midpoint, model)["max_angle_error"] > 1e-3
     for term in ("L_u", "L_qd"):
         assert shooting.costs[term] == pytest.approx(midpoint.costs[term], rel=0.03)
     assert shooting.costs["L_qdd"] > midpoint.costs["L_qdd"]
     loaded_scheme = shooting.transcription  # rebuilt from the Result's options
-    assert loaded_scheme.substeps == Problem(task, model=model, transcription="multiple_shooting").scheme.substeps
+    assert loaded_scheme.integrator == integrator
+    assert loaded_scheme.substeps == Problem(task, model=model, transcription=scheme).scheme.substeps
 
 
 def test_substeps_without_multiple_shooting_is_bad_input(tmp_path):
@@ -122,11 +221,19 @@ def test_substeps_without_multiple_shooting_is_bad_input(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+def test_integrator_without_multiple_shooting_is_bad_input(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", "standing_to_supine", "--integrator", "rk4",
+                          "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert "--integrator applies to --transcription multiple_shooting, not midpoint" in out.stderr
+    assert not (tmp_path / "x").exists()
+
+
 def test_path_constraints_can_hold_at_every_substep():
     """With ``path_at_substeps`` the foot constraint (5 rows) holds at the start of each of the
     2 inner sub-steps too: 10 more rows per interval, at the integrator's own states."""
     task = humanoid_task("standing_to_supine").with_options(N=4)
-    nlps = [Problem(task, robot.humanoid(), transcription=MultipleShooting(substeps=3, path_at_substeps=flag),
+    nlps = [Problem(task, robot.humanoid(), transcription=MultipleShooting(substeps=3, path_at_substeps=flag, integrator="rk4"),
                     compiled=False).nlp(False)
             for flag in (False, True)]
     rows = [next(s for s in nlp.stages if s.name == "interval").outputs for nlp in nlps]

@@ -6,12 +6,13 @@ import argparse
 import sys
 
 from ocp.cli.common import (DID_NOT_CONVERGE, TASK_HELP, _coarse, _folder, _positive_float, _positive_int, _writing,
-                            defaults_of, pseudo_static_default)
+                            defaults_of, pseudo_static_default, with_foot_margin)
 from ocp.contacts import FORMULATIONS
 from ocp.formulation import INACTIVE_POLICIES
 from ocp.storage import staged
 from ocp.tasks import Task
-from ocp.transcriptions import TRANSCRIPTIONS
+from ocp.transcriptions import TRANSCRIPTIONS, MultipleShooting
+from ocp.transcriptions.multiple_shooting import MAX_STEP
 from robot import BACKENDS, DEFAULT_BACKEND
 
 
@@ -46,8 +47,12 @@ def add_parser(sub) -> None:
                        help="evaluate derivatives in casadi's VM instead of compiled C")
     solve.add_argument("--transcription", choices=tuple(TRANSCRIPTIONS), default=defaults["transcription"],
                        help=f"the scheme: {', '.join(TRANSCRIPTIONS)} (default {defaults['transcription']})")
+    solve.add_argument("--integrator", choices=tuple(MAX_STEP), default=None,
+                       help="multiple_shooting: the integrator on each interval, explicit rk4 or implicit radau "
+                            f"(Radau IIA, 3 stages) (default {MultipleShooting().integrator})")
     solve.add_argument("--substeps", type=_positive_int, default=None,
-                       help="multiple_shooting: RK4 steps per interval (default: steps of at most 0.8 ms)")
+                       help="multiple_shooting: integrator steps per interval (default: steps of at most "
+                            + ", ".join(f"{1000 * step:g} ms for {name}" for name, step in MAX_STEP.items()) + ")")
     solve.add_argument("--refine", type=_positive_float, default=None, metavar="TOL",
                        help="refine the grid until every interval re-integrates within TOL rad")
     solve.add_argument("--max-intervals", type=_positive_int, default=defaults["max_intervals"],
@@ -64,6 +69,10 @@ def add_parser(sub) -> None:
     solve.add_argument("--out", type=_folder, required=True,
                        help="output folder; its outputs are replaced together once everything is written, "
                             "your own files in it are kept")
+    solve.add_argument("--foot-margin", type=float, default=None, metavar="M",
+                       help="m: keep the feet's centre of pressure this far inside the sole's ends, for a plan "
+                            "that a real foot executes (getup execute --engine mujoco; default 0, the thesis's "
+                            "removed foot; a task with the humanoid's feet only)")
     solve.add_argument("--no-figures", dest="figures", action="store_false",
                        help="write only the Result, not its figures and animation")
     solve.set_defaults(run=run, output_of=lambda args: args.out)
@@ -73,10 +82,14 @@ def run(args: argparse.Namespace) -> int:
     from ocp import catalog, strategies
     from ocp.transcriptions import transcription
 
-    if args.substeps is not None and args.transcription != "multiple_shooting":
-        raise ValueError(f"--substeps applies to --transcription multiple_shooting, not {args.transcription}")
-    scheme = transcription(args.transcription, **({} if args.substeps is None else {"substeps": args.substeps}))
+    options = {k: v for k, v in (("substeps", args.substeps), ("integrator", args.integrator)) if v is not None}
+    if options and args.transcription != "multiple_shooting":
+        raise ValueError(f"--{next(iter(options))} applies to --transcription multiple_shooting, not "
+                         f"{args.transcription}")
+    scheme = transcription(args.transcription, **options)
     task, model = catalog.resolve(args.task, backend=args.backend)  # a bad task is named before --out is touched
+    if args.foot_margin is not None:
+        task = with_foot_margin(task, args.foot_margin, given=True)
     pseudo_static = pseudo_static_default(task, model) if args.pseudo_static is None else args.pseudo_static
     verbose = sys.stdout.isatty() if args.verbose is None else args.verbose
     out = args.out

@@ -56,7 +56,7 @@ import copy
 import casadi as ca
 import numpy as np
 
-from ocp.assembly import Layout, Stage
+from ocp.assembly import ImplicitStage, Layout, Stage
 from ocp.contacts.embedded import Embedded
 from ocp.transcriptions.common import cubic_hermite, interpolate, node_bounds, sample_times, stack, steps
 from ocp.transcriptions.midpoint import Midpoint
@@ -67,6 +67,29 @@ NODES, INTERVALS = "nodes", "intervals"
 RK4_C = (0.0, 0.5, 0.5, 1.0)
 RK4_B = (1 / 6, 1 / 3, 1 / 3, 1 / 6)
 
+#: The integrators on offer and their longest step by default, s: the explicit RK4's from
+#: stability (see :class:`MultipleShooting`), the implicit Radau IIA's from accuracy.
+MAX_STEP = {"rk4": 8e-4, "radau": 5e-2}
+RADAU_STAGES = 3  # Radau IIA of order 2 s - 1 = 5, stiffly accurate and L-stable
+#: Newton's method on the Radau stages: stop when the residual (N m) or the step is this small.
+NEWTON = {"abstol": 1e-9, "abstolStep": 1e-12, "max_iter": 50}
+
+
+def radau_tableau(stages: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stage times c (fractions of a step) and coefficients A of the Radau IIA method: collocation
+    at the Radau points, A_rj the integral from 0 to c_r of the j-th Lagrange polynomial on c.
+    Its weights are A's last row (c_s = 1: the end of the step is the last stage)."""
+    c = np.array(ca.collocation_points(stages, "radau"))
+    A = np.zeros((stages, stages))
+    for j in range(stages):
+        basis = np.poly1d([1.0])
+        for m in range(stages):
+            if m != j:
+                basis *= np.poly1d([1.0, -c[m]]) / (c[j] - c[m])
+        integral = np.polyint(basis)
+        A[:, j] = integral(c) - integral(0.0)
+    return c, A
+
 
 class _Point:
     """The integrator's point Function and the (name, size, lower, upper) of its constraints."""
@@ -76,52 +99,64 @@ class _Point:
 
 
 class MultipleShooting:
-    """Direct multiple shooting with ``substeps`` ERK4 steps per interval.
+    """Direct multiple shooting with ``substeps`` steps of ``integrator`` per interval.
 
     Parameters
     ----------
     substeps
-        Runge-Kutta steps per shooting interval (the thesis's n); by default the fewest that keep
+        Integrator steps per shooting interval (the thesis's n); by default the fewest that keep
         every step within ``max_step``.
     max_step
-        Longest Runge-Kutta step, s, when ``substeps`` is not given. The explicit RK4 is stable
-        only for steps h with h |lambda| < 2.785 on the negative real axis; the smooth contact's
-        friction (slope mu F_n / xdot_ref on a hand's effective mass) gives the humanoid's
-        dynamics eigenvalues down to about -2900 1/s along the reference motions at the thesis's
-        contact parameters (``benchmarks/shooting.py``), hence h < 0.97 ms: 0.8 ms leaves a margin.
-        Softer contact (larger xdot_ref, smaller kappa) allows longer steps.
+        Longest integrator step, s, when ``substeps`` is not given; by default the integrator's
+        own (:data:`MAX_STEP`). The explicit RK4 is stable only for steps h with h |lambda| <
+        2.785 on the negative real axis; the smooth contact's friction (slope mu F_n / xdot_ref on
+        a hand's effective mass) gives the humanoid's dynamics eigenvalues down to about -2900 1/s
+        along the reference motions at the thesis's contact parameters (``benchmarks/shooting.py``),
+        hence h < 0.97 ms: 0.8 ms leaves a margin. Softer contact (larger xdot_ref, smaller kappa)
+        allows longer steps. The Radau IIA method is stable for any step, so its default is set by
+        accuracy: one step of 50 ms re-integrates within 1 mrad of CVODES (``benchmarks/shooting.py``).
     path_at_substeps
         Also impose the path constraints at the start of every inner sub-step.
+    integrator
+        ``"rk4"``, the classical explicit Runge-Kutta method (the thesis's ERK4), or ``"radau"``,
+        the implicit 3-stage Radau IIA method (order 5), its stages solved by Newton's method
+        inside the interval's Functions.
     """
 
     name = "multiple_shooting"
     parameters = {"dt": 1}
     pseudo_static_scheme = "midpoint"
-    #: Where the interval's graph calls Functions instead of inlining them: "substep" (one call
+    #: Where an RK4 interval's graph calls Functions instead of inlining them: "substep" (one call
     #: per ERK4 step), "point" (per dynamics evaluation) or "inline" (one flat graph).
     calls = "substep"
 
-    def __init__(self, substeps: int | None = None, max_step: float = 8e-4, path_at_substeps: bool = False):
+    def __init__(self, substeps: int | None = None, max_step: float | None = None, path_at_substeps: bool = False,
+                 *, integrator: str = "radau"):
+        if integrator not in MAX_STEP:
+            raise ValueError(f"unknown integrator {integrator!r}; choose one of {', '.join(MAX_STEP)}")
         if substeps is not None and (not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool)
                                      or substeps < 1):
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        max_step = MAX_STEP[integrator] if max_step is None else max_step
         if isinstance(max_step, bool) or not isinstance(max_step, (int, float)) or not 0 < max_step < np.inf:
             raise ValueError(f"max_step must be a positive time in s, got {max_step!r}")
+        self.integrator = integrator
         self.substeps = None if substeps is None else int(substeps)
         self.max_step, self.path_at_substeps = float(max_step), bool(path_at_substeps)
 
     @property
     def key(self) -> tuple:
         """What distinguishes the NLPs this scheme builds."""
-        return (self.name, self.substeps, self.path_at_substeps)
+        return (self.name, self.integrator, self.substeps, self.path_at_substeps)
 
     @property
     def options(self) -> dict:
-        return {"substeps": self.substeps, "max_step": self.max_step, "path_at_substeps": self.path_at_substeps}
+        return {"integrator": self.integrator, "substeps": self.substeps, "max_step": self.max_step,
+                "path_at_substeps": self.path_at_substeps}
 
     def __repr__(self) -> str:
         return (f"MultipleShooting(substeps={self.substeps}, max_step={self.max_step}, "
-                f"path_at_substeps={self.path_at_substeps})")
+                f"path_at_substeps={self.path_at_substeps}, integrator={self.integrator!r})")
 
     @staticmethod
     def _longest_interval(task) -> float:
@@ -129,7 +164,7 @@ class MultipleShooting:
 
     def for_task(self, task) -> "MultipleShooting":
         """This scheme with its sub-steps settled for ``task``: given, or the fewest that keep
-        every Runge-Kutta step of its longest interval within ``max_step``."""
+        every step of its longest interval within ``max_step``."""
         if self.substeps is not None:
             return self
         settled = copy.copy(self)
@@ -141,14 +176,15 @@ class MultipleShooting:
     settled = False
 
     def check(self, task) -> None:
-        """Refuses a task whose longest interval needs longer Runge-Kutta steps than the settled
-        sub-steps allow (a longer T than the one built for)."""
+        """Refuses a task whose longest interval needs longer steps than the settled sub-steps
+        allow (a longer T than the one built for)."""
         step = self._longest_interval(task) / self.substeps
         if self.settled and step > self.max_step * (1 + 1e-9):
-            raise ValueError(f"multiple_shooting: T = {task.T:g} s gives Runge-Kutta steps of {1000 * step:.3g} ms, "
-                             f"longer than max_step = {1000 * self.max_step:.3g} ms with {self.substeps} sub-steps "
-                             "(explicit RK4 turns unstable on the stiff contact): build a Problem for this T, or "
-                             "give substeps")
+            why = ("explicit RK4 turns unstable on the stiff contact" if self.integrator == "rk4"
+                   else "longer Radau IIA steps are less accurate")
+            raise ValueError(f"multiple_shooting: T = {task.T:g} s gives Runge-Kutta steps of "
+                             f"{1000 * step:.3g} ms, longer than max_step = {1000 * self.max_step:.3g} ms with "
+                             f"{self.substeps} sub-steps ({why}): build a Problem for this T, or give substeps")
 
     def parameter_values(self, task) -> dict:
         return {"dt": task.T / task.N}
@@ -166,8 +202,7 @@ class MultipleShooting:
     def stages(self, form, layout: Layout) -> list[Stage]:
         if self.substeps is None:
             return self.for_task(form.task).stages(form, layout)
-        N, nq, n = layout.sizes["q"][0] - 1, form.model.nq, self.substeps
-        step = form.params["dt"]
+        N, nq = layout.sizes["q"][0] - 1, form.model.nq
         nodes, h = steps(form.task, N)
         index = layout.unpack(np.arange(layout.n_variables))
         # The integrator's forces: the contact law at the state, whatever the NLP's formulation.
@@ -178,23 +213,14 @@ class MultipleShooting:
         q0, q1, v0, v1, u = (ca.SX.sym(s, nq) for s in ("q0", "q1", "v0", "v1", "u"))
         variables = form.variables()
         s0, hs = ca.SX.sym("s"), ca.SX.sym("h")
-        dt = step * hs  # this interval's length, s
-        ds = hs / N  # this interval's length as a fraction of T
 
         # At the start: the path constraints, with the formulation's own forces.
         start = form.interval(q0, v0, None, u, variables, s0)
 
         names = [t.name for t in form.task.costs]
         point = self._point_function(form, law, names)
-        step_fn = self._substep_function(form, point, names, u)
-        costs = ca.SX.zeros(len(names))
-        inner = []  # the task's input constraints at the start of each inner sub-step
-        q, v, delta = q0, v0, dt / n
-        for j in range(n):
-            q, v, increment, at_start = step_fn(q, v, s0 + ds * j / n if j else s0, delta, ds / n)
-            costs += increment
-            if j:
-                inner.append(at_start)
+        integrate = self._rk4 if self.integrator == "rk4" else self._radau
+        q, v, costs, inner, implicit = integrate(form, law, point, names, (q0, v0, q1, v1), u, s0, hs, N)
         costs = dict(zip(names, ca.vertsplit(costs))) if names else {}
 
         rows = [("continuity", ca.vertcat(q1 - q, v1 - v), 0.0, 0.0)] + list(start["constraints"])
@@ -213,13 +239,14 @@ class MultipleShooting:
         outputs = {**{r[0]: r[1] for r in rows + substep_rows}, **cost_outputs, "forces": start["forces"],
                    "modelled": start["modelled"], "base_reaction": start["base_reaction"]}
         var_index = [index[name].reshape(N, -1) for name in variables]
-        interval = Stage(
+        interval = (ImplicitStage if implicit else Stage)(
             name="interval", z=ca.vertcat(q0, q1, v0, v1, u, *[ca.vec(x) for x in variables.values()]),
             p=form.p, d=ca.vertcat(s0, hs), g=g, c=cost,
             index=np.hstack([index["q"][:-1], index["q"][1:], index["v"][:-1], index["v"][1:], index["u"],
                              *var_index]).T,
             data=np.vstack([nodes[:-1], h]),
             lbg=lbg[:, None].repeat(N, axis=1), ubg=ubg[:, None].repeat(N, axis=1), outputs=outputs, grid=INTERVALS,
+            **implicit,
         )
 
         # The node: z = [q_k, v_k], d = t_k / T; constraints of the state alone, no cost.
@@ -232,6 +259,77 @@ class MultipleShooting:
             lbg=lbg, ubg=ubg, outputs={r[0]: r[1] for r in node_rows}, grid=NODES,
         )
         return [interval, node]
+
+    def _rk4(self, form, law, point, names, nodes, u, s0, hs, N):
+        """The interval from nodes[:2] = (q0, v0) by ``substeps`` ERK4 steps: the end state, the
+        costs' integrals, the input constraints at the start of each inner step, and no hidden
+        unknowns."""
+        (q0, v0, _, _), n = nodes, self.substeps
+        dt, ds = form.params["dt"] * hs, hs / N  # this interval's length, s and as a fraction of T
+        step_fn = self._substep_function(form, point, names, u)
+        costs, inner = ca.SX.zeros(len(names)), []
+        q, v = q0, v0
+        for j in range(n):
+            q, v, increment, at_start = step_fn(q, v, s0 + ds * j / n if j else s0, dt / n, ds / n)
+            costs += increment
+            if j:
+                inner.append(at_start)
+        return q, v, costs, inner, {}
+
+    def _radau(self, form, law, point, names, nodes, u, s0, hs, N):
+        """The interval from nodes = (q0, v0, q1, v1) by ``substeps`` Radau IIA steps, in the stage
+        accelerations k (nq per stage and step, the hidden unknowns): the end state, the costs'
+        integrals, the input constraints at the start of each inner step, and the stages'
+        residual for Newton.
+
+        On a step of length delta from (q, v), with c, A the tableau, stage r has
+        V_r = v + delta sum_j A_rj k_j and Q_r = q + delta c_r v + delta^2 sum_j (A^2)_rj k_j
+        (the velocities' own stages substituted), and its residual is the inverse dynamics with
+        the contact law's forces, ID(Q_r, V_r, k_r) - u - tau_contact(Q_r, V_r): regular in k
+        (the mass matrix, plus delta times the contact's damping). The step ends at the last stage
+        (c_s = 1), and each cost adds delta sum_r A_sr L(Q_r, V_r, k_r).
+
+        Newton starts from the accelerations of the cubic through both nodes (their states and
+        velocities): from the forward dynamics at the start instead, its line search stalled on
+        some intervals of 50 ms (the tanh friction law), measured on the midpoint rule's plans."""
+        (q0, v0, q1, v1), nq, n = nodes, form.model.nq, self.substeps
+        c, A = radau_tableau(RADAU_STAGES)
+        A2, S = A @ A, RADAU_STAGES
+        dt, ds = form.params["dt"] * hs, hs / N
+        delta = dt / n
+        stage_fn = self._stage_function(form, law, names)
+        k = ca.SX.sym("k", nq * S * n)
+        residuals, costs, inner, guess = [], ca.SX.zeros(len(names)), [], []
+        q, v = q0, v0
+        for j in range(n):
+            if j:
+                inner.append(point.fn(q, v, u, form.p, s0 + ds * j / n)[2])
+            K = ca.reshape(k[j * S * nq:(j + 1) * S * nq], nq, S)
+            stages = []
+            for r in range(S):
+                Vr = v + delta * ca.mtimes(K, ca.DM(A[r]))
+                Qr = q + delta * c[r] * v + delta ** 2 * ca.mtimes(K, ca.DM(A2[r]))
+                residual, integrands = stage_fn(Qr, Vr, K[:, r], u, form.p, s0 + ds * (j + c[r]) / n)
+                residuals.append(residual)
+                costs += delta * A[S - 1, r] * integrands
+                stages.append((Qr, Vr))
+                tau = (j + c[r]) / n  # the cubic Hermite's second derivative there
+                guess.append(((12 * tau - 6) * q0 + (6 * tau - 4) * dt * v0 + (6 - 12 * tau) * q1
+                              + (6 * tau - 2) * dt * v1) / dt ** 2)
+            q, v = stages[-1]
+        return q, v, costs, inner, {"k": k, "r": ca.vertcat(*residuals), "guess": ca.vertcat(*guess),
+                                    "newton": dict(NEWTON)}
+
+    def _stage_function(self, form, law, names: list[str]) -> ca.Function:
+        """(q, v, a, u, p, s) -> (the inverse dynamics' residual with the contact law's forces, the
+        cost integrands in ``names`` order) at one stage of an implicit step."""
+        nq = form.model.nq
+        q, v, a, uu, s = ca.SX.sym("q", nq), ca.SX.sym("v", nq), ca.SX.sym("a", nq), ca.SX.sym("u", nq), ca.SX.sym("s")
+        at = law.interval(q, v, a, uu, {}, s)
+        integrands = {**form.state(q, v, s)[0], **at["costs"]}
+        return ca.Function("ms_stage", [q, v, a, uu, form.p, s],
+                           [at["dynamics"], ca.vertcat(*[integrands[k] for k in names]) if names else ca.SX(0, 1)],
+                           ["q", "v", "a", "u", "p", "s"], ["residual", "integrands"])
 
     def _point_function(self, form, law, names: list[str]) -> _Point:
         """(q, v, u, p, s) -> (a, cost integrands in ``names`` order, the task's input

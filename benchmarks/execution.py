@@ -51,11 +51,13 @@ def static_table(model) -> list[str]:
         run = MujocoPlant(model, task).run(q, np.zeros(model.nq), Hold(model, task, q),
                                            0.002, 1.5)
         held = run.forces[-100:].mean(axis=0)
-        for point in (*task.contacts, "ankle"):
-            k = model.point_index(point)
-            law = float(np.array(task.contact.forces(heights[k], 0.0))[1]) if point != "ankle" else float("nan")
-            lines.append(f"| {name.split('_')[0]} | {point if point != 'ankle' else 'sole'} | "
-                         f"{'balance' if point == 'ankle' else f'{law:.0f}'} | {held[k, 1]:.0f} | {held[k, 0]:.0f} |")
+        supports = {p: float(np.array(task.contact.forces(heights[model.point_index(p)], 0.0)).ravel()[1])
+                    for p in task.contacts}
+        # at rest the law's friction is zero: the sole carries the rest of the weight, straight up
+        supports["sole"] = model.total_mass * 9.81 - sum(supports.values())
+        for point, law in supports.items():
+            k = model.point_index(point if point != "sole" else "ankle")
+            lines.append(f"| {name.split('_')[0]} | {point} | {law:.0f} | {held[k, 1]:.0f} | {held[k, 0]:.0f} |")
     return lines
 
 
@@ -68,6 +70,8 @@ def main() -> None:
                         help="a folder to keep the plans in and take them from on the next run")
     args = parser.parse_args()
     model = robot.humanoid("pinocchio")
+    static = static_table(model)  # first: the quick part fails before the long one
+    print("\n".join(static), flush=True)
     lines = [f"## Plans executed in MuJoCo with real feet (`python benchmarks/execution.py`, {time.strftime('%Y-%m-%d')})",
              "", f"{machine()}. Each task planned at N = 200 with the feet's centre of pressure {args.margin:g} m "
              "inside the sole, run on MuJoCo (a foot free in the plane) over T + 1 s: the plan's torques (open "
@@ -103,9 +107,8 @@ def main() -> None:
                 run = execute(plan, model, engine="mujoco", controller=how, settle=1.0)
             lines.append(_row(name, how.replace("_", " "), run))
             print(lines[-1], flush=True)
-    lines += uses
-    lines += ["", "Static postures held still (the plan's static torques and a PD), the last 0.2 s of 1.5 s:", ""]
-    lines += static_table(model)
+    lines += uses + ["", "Static postures held still (the plan's static torques and a PD), the last 0.2 s of 1.5 s:", ""]
+    lines += static
     text = "\n".join(lines) + "\n"
     print(text)
     # the default margin's run is the section the README quotes; any other margin's is a section of its own

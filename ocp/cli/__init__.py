@@ -3,7 +3,8 @@
 A task is a built-in task's name or a .toml task file (any planar robot's URDF and task).
 
 Exit codes (README, "Exit codes"): 0 success, 1 the solve did not converge (its Result is still
-written, marked FAILED), 2 bad input, 3 the output could not be written, 130 interrupted.
+written, marked FAILED), 2 bad input, 3 the output could not be written, 130 interrupted, 141 the
+reader of the output went away.
 """
 
 from __future__ import annotations

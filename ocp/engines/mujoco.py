@@ -37,7 +37,9 @@ forces differ between the two is measured by ``benchmarks/execution.py`` (README
 from __future__ import annotations
 
 import math
+import os
 import re
+import tempfile
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import asdict
@@ -56,6 +58,7 @@ FOOT_MASS = 1.0  # kg: the foot's (about 1.4 % of the body's 71 kg; the plan has
 FOOT_THICKNESS = 2 * RADIUS  # m: the sole's box, for its inertia
 TIMESTEP = 0.001  # s
 SOLREF = (0.005, 1.0)  # s, -: MuJoCo's contact time constant and damping ratio
+IMPRATIO = 10.0  # MuJoCo's friction against normal impedance: stiffer friction, less creep
 FOOT_JOINTS = ("foot_x", "foot_y", "foot_tilt")
 
 
@@ -66,6 +69,8 @@ def _inertia_as_mujoco_needs(urdf: str) -> str:
 
 
 def _urdf_to_mjcf(urdf: str) -> ET.Element:
+    """MuJoCo's own import of ``urdf``, as the MJCF tree it writes (6 significant digits: exact
+    for the humanoid's parameters)."""
     import mujoco
 
     compiler = '<mujoco><compiler discardvisual="true" fusestatic="false" balanceinertia="false"/></mujoco>'
@@ -74,9 +79,6 @@ def _urdf_to_mjcf(urdf: str) -> ET.Element:
         model = mujoco.MjModel.from_xml_string(text)
     except ValueError as err:
         raise ValueError(f"MuJoCo cannot read the robot's URDF: {err}") from None
-    import os
-    import tempfile
-
     fd, path = tempfile.mkstemp(suffix=".xml", prefix="getup-mjcf-")
     os.close(fd)
     try:
@@ -99,8 +101,8 @@ def mjcf(model, task, foot=None) -> str:
     root = _urdf_to_mjcf(model.urdf)
     gravity = np.zeros(3)
     gravity[:2] = np.asarray(model.gravity_vector, dtype=float).ravel()[:2]
-    ET.SubElement(root, "option", timestep=f"{TIMESTEP:g}", gravity=_vec(gravity), integrator="implicitfast", impratio="10",
-                  cone="elliptic")
+    ET.SubElement(root, "option", timestep=f"{TIMESTEP:g}", gravity=_vec(gravity), integrator="implicitfast",
+                  cone="elliptic", impratio=f"{IMPRATIO:g}")
     mu = float(task.contact.mu)
     contact = {"condim": "3", "friction": f"{mu:g} 0.005 0.0001", "solref": _vec(SOLREF)}
     world = root.find("worldbody")
@@ -137,7 +139,7 @@ def mjcf(model, task, foot=None) -> str:
                       biasprm="0 0 0", ctrllimited="false", **limits)
     for joint in root.iter("joint"):  # the URDF's effort limit is the plan's bound, not a clamp of its own
         joint.attrib.pop("actuatorfrcrange", None)
-        if joint.get("range"):  # a joint stop as stiff as a contact (MuJoCo's default gives 3 deg under load)
+        if joint.get("range"):  # a joint stop as stiff as a contact (MuJoCo's default time constant is 20 ms)
             joint.set("solreflimit", _vec(SOLREF))
     return ET.tostring(root, encoding="unicode")
 
@@ -413,6 +415,7 @@ class MujocoPlant:
             },
             "engine": {
                 "name": "mujoco", "version": mujoco.__version__, "timestep": TIMESTEP, "solref": list(SOLREF),
+                "impratio": IMPRATIO, "touch": TOUCH,
                 "radius": RADIUS, "foot_mass": FOOT_MASS if self.foot else None,
                 "worst_tilt": float(tilt.max()), "worst_slip": float(slip.max()),
                 "worst_lift": float(np.abs(lift).max()), "final_tilt": float(tilt[-1]),

@@ -147,6 +147,11 @@ class Stage:
                           ["z", "p", "d"], names)
         return one.map(self.count)
 
+
+#: A residual above this after Newton's method (the stage equations' units) is no solution.
+UNSOLVED = 1e-6
+
+
 @dataclass
 class ImplicitStage(Stage):
     """A stage whose constraints and cost also read hidden unknowns ``k``, fixed by ``r(k, z, p, d) = 0``
@@ -245,10 +250,16 @@ class ImplicitStage(Stage):
         return ca.Function(f"{n}_readout", [Z, P, D], outputs.call([k, Z, P, D]), ["z", "p", "d"], names).map(self.count)
 
     def _solution(self, functions: dict[str, ca.Function]) -> tuple[ca.MX, ...]:
-        """MX symbols z, p, d and Newton's solution k of r(k, z, p, d) = 0 from the guess."""
+        """MX symbols z, p, d and Newton's solution k of r(k, z, p, d) = 0 from the guess, NaN where
+        Newton's method found none: Ipopt then cuts its step back, as after any evaluation error
+        (casadi's own error on failure would print every input of every enclosing Function)."""
         z, p, d = (ca.MX.sym(label, s.sparsity()) for label, s in (("z", self.z), ("p", self.p), ("d", self.d)))
-        newton = ca.rootfinder(f"{self.name}_newton", "newton", functions["residual"], self.newton)
-        return z, p, d, newton(functions["guess"](z, p, d), ca.vertcat(z, p, d))
+        zpd = ca.vertcat(z, p, d)
+        newton = ca.rootfinder(f"{self.name}_newton", "newton", functions["residual"],
+                               {**self.newton, "error_on_fail": False})
+        k = newton(functions["guess"](z, p, d), zpd)
+        solved = ca.norm_inf(functions["residual"](k, zpd)) <= UNSOLVED  # False for NaN too
+        return z, p, d, ca.if_else(solved, k, ca.DM.nan(k.sparsity()), True)
 
 
 def _entries(matrix: ca.MX, sparsity: ca.Sparsity) -> ca.MX:

@@ -29,14 +29,16 @@ PAIRS = [(t, c) for t in SCHEMES for c in FORMULATIONS]
 # derivative check needs no stability (two sub-steps do); the humanoid solve takes a ten times
 # softer friction law (xdot_ref = 0.5 m/s), whose eigenvalues allow 8 ms steps, and 40 intervals
 # (over 20 its 250 ms intervals took 1161 iterations, over 40 under 200). The implicit Radau IIA
-# needs no softer law; two steps check the derivatives' chain through both, and one step per
-# interval of 250 ms solves the humanoid task (its accuracy is benchmarks/shooting.py's business).
-# Newton's method on Radau steps of a second from random points does not always converge: the
-# implicit scheme's derivatives are checked on intervals of 50 ms.
+# needs no softer law; four steps check the derivatives' chain through them, and the humanoid task
+# is solved as `getup solve` does, one step per interval of 50 ms (N = 100). Coarser grids are
+# worse: one step of 250 ms (N = 20) fails, Newton's method finding no stages at the first dynamic
+# iterate, and five steps of 50 ms took over 15 minutes to compile and solve. Newton's method on
+# Radau steps of a second from random points does not always converge either: the implicit
+# scheme's derivatives are checked on intervals of 50 ms.
 DERIVATIVE_TASKS = {"multiple_shooting": {"N": 4, "T": 0.2}}  # with 4 steps of 12.5 ms
 DERIVATIVE_SCHEMES = {"multiple_shooting": MultipleShooting(substeps=4),
                       "multiple_shooting[rk4]": MultipleShooting(substeps=2, integrator="rk4")}
-HUMANOID_SCHEMES = {"multiple_shooting": (MultipleShooting(substeps=1), None, 20),
+HUMANOID_SCHEMES = {"multiple_shooting": (MultipleShooting(), None, 100),
                     "multiple_shooting[rk4]": (MultipleShooting(max_step=8e-3, integrator="rk4"),
                                                ContactModel(xdot_ref=0.5), 40)}
 

@@ -213,19 +213,12 @@ def test_its_plans_are_what_the_dynamics_produce(pendulum, integrator, faithful)
     assert loaded_scheme.substeps == Problem(task, model=model, transcription=scheme).scheme.substeps
 
 
-def test_substeps_without_multiple_shooting_is_bad_input(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", "standing_to_supine", "--substeps", "8",
+@pytest.mark.parametrize("option, value", [("--substeps", "8"), ("--integrator", "rk4")])
+def test_shooting_options_without_multiple_shooting_are_bad_input(tmp_path, option, value):
+    out = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", "standing_to_supine", option, value,
                           "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
-    assert "--substeps applies to --transcription multiple_shooting" in out.stderr
-    assert not (tmp_path / "x").exists()
-
-
-def test_integrator_without_multiple_shooting_is_bad_input(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", "standing_to_supine", "--integrator", "rk4",
-                          "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2
-    assert "--integrator applies to --transcription multiple_shooting, not midpoint" in out.stderr
+    assert f"{option} applies to --transcription multiple_shooting, not midpoint" in out.stderr
     assert not (tmp_path / "x").exists()
 
 

@@ -189,6 +189,22 @@ def test_radau_derivatives_match_finite_differences(models, rng):
     np.testing.assert_allclose(hess, np.triu(fd_hess), rtol=1e-4, atol=1e-5 * np.abs(hess).max())
 
 
+def test_an_interval_whose_stages_newton_cannot_solve_is_nan_not_an_error(models, capfd):
+    """Ipopt cuts its step back at a NaN as after an evaluation error; casadi's own error would
+    print every input of every Function around the rootfinder."""
+    task = humanoid_task("supine_to_standing").with_options(N=5)  # one Radau step of a second
+    stage, p = _interval_stage(models["closed_form"], task, 1, "radau")
+    fns = stage.solving(stage.functions())
+    z = np.zeros(stage.z.numel())
+    z[:5] = z[5:10] = np.asarray(task.start)
+    g, _ = fns["eval"](z, p, [0.0, 1.0])
+    assert np.isfinite(np.array(g)).all()  # at rest: solved
+    z[20:25] = 1e9  # torques no step of a second survives
+    g, c = fns["eval"](z, p, [0.0, 1.0])
+    assert np.isnan(np.array(g)[:10]).all() and np.isnan(float(c))  # the continuity rows read the stages
+    assert "Input 0" not in capfd.readouterr().err
+
+
 @pytest.mark.solve
 @pytest.mark.parametrize("integrator, faithful", [("rk4", 1e-6), ("radau", 1e-4)])
 def test_its_plans_are_what_the_dynamics_produce(pendulum, integrator, faithful):

@@ -36,7 +36,11 @@ def _row(task, how, run):
     failure = sim["failure"]
     failed = "-" if failure is None else f"{failure['time']:.2f} s: {failure['what']}"
     times = run.validation.get("mpc") or {}
-    replans = f"{1000 * times['p50']:.0f} / {1000 * times['p95']:.0f}" if times else "-"
+    replans = "-"
+    if times:
+        steps = sum(r["solver"] == "rti" for r in times["periods"])
+        bad = sum(times["fallbacks"].values())  # each failed QP took a fallback (README, "Closed loop")
+        replans = f"{1000 * times['p50']:.0f} / {1000 * times['p95']:.0f} ({bad} of {steps} QPs failed)"
     return (f"| {task} | {how} | {'yes' if run.success else 'no'} | {failed} | "
             f"{math.degrees(engine['worst_tilt']):.2f} | {1000 * engine['worst_slip']:.1f} | {replans} |")
 
@@ -75,10 +79,11 @@ def main() -> None:
     lines = [f"## Plans executed in MuJoCo with real feet (`python benchmarks/execution.py`, {time.strftime('%Y-%m-%d')})",
              "", f"{machine()}. Each task planned at N = 200 with the feet's centre of pressure {args.margin:g} m "
              "inside the sole, run on MuJoCo (a foot free in the plane) over T + 1 s: the plan's torques (open "
-             "loop), plus a PD on the plan (feedback), re-planned every 25 ms by one SQP step with a PD between "
-             "re-plans (rti). A run reaches the goal with every joint within 2 deg, rates under 0.05 rad/s, the "
+             "loop), plus a PD on the plan (feedback), re-planned every 25 ms from MuJoCo's joints by one SQP step "
+             "on the whole sole (rti; a failed QP takes the fallbacks of `getup mpc`, the shifted previous plan "
+             "last). A run reaches the goal with every joint within 2 deg, rates under 0.05 rad/s, the "
              "foot within 1 deg of flat and 5 mm of where it started.", "",
-             "| task | controller | reaches the goal | failure | worst tilt (deg) | worst slip (mm) | re-plan p50 / p95 (ms) |",
+             "| task | controller | reaches the goal | failure | worst tilt (deg) | worst slip (mm) | re-plan p50 / p95 (ms), failed QPs |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     uses = ["", "How the plans use the foot (the removed foot of §3.6, the plan's base reaction and ankle torque):", "",
             "| task | largest planned \\|F_t\\| / F_n | planned centre of pressure (m, toe < 0) | smallest F_n (N) |",
@@ -102,7 +107,8 @@ def main() -> None:
                     f"{force[:, 1].min():.0f} |")
         for how in args.modes:
             if how == "rti":
-                run = mpc.closed_loop(plan, model, engine="mujoco", mode="rti", open_loop=False)["closed_loop"]
+                run = mpc.closed_loop(plan, model, engine="mujoco", mode="rti", open_loop=False,
+                                      replan_task=base)["closed_loop"]  # re-plans on the whole sole
             else:
                 run = execute(plan, model, engine="mujoco", controller=how, settle=1.0)
             lines.append(_row(name, how.replace("_", " "), run))

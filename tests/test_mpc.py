@@ -97,6 +97,27 @@ def test_the_closed_loop_tracks_the_plan_and_recovers_from_a_small_push(plan, mo
 
 
 @pytest.mark.solve
+def test_a_plan_with_a_foot_margin_re_plans_with_the_room_it_kept(models):
+    """Standing -> supine planned with the feet's centre of pressure 2 cm inside the sole rides
+    that margin from its start: a re-plan from a state 0.05 deg off the plan (what MuJoCo measures
+    after 25 ms) is infeasible under the plan's own margin, and solves on the whole sole."""
+    from ocp.cli.common import with_foot_margin
+
+    whole_sole = humanoid_task("standing_to_supine")
+    plan = Problem(with_foot_margin(whole_sole, 0.02, given=True), model=models["pinocchio"]).solve()
+    assert plan.success, plan.summary()
+    q = plan.q[1] + np.radians([0.05, 0, 0, 0, 0])
+    tight = mpc.Replanner(plan, models["pinocchio"])
+    with pytest.raises(mpc.replan.simulate.Violation, match="the re-plan failed"):
+        tight(plan.t[1], q, plan.v[1])
+    roomy = mpc.Replanner(plan, models["pinocchio"], task=whole_sole)
+    roomy(plan.t[1], q, plan.v[1])
+    assert roomy.records[-1]["success"]
+    with pytest.raises(ValueError, match="the re-plans' task has N = 10"):
+        mpc.Replanner(plan, models["pinocchio"], task=whole_sole.with_options(N=10))
+
+
+@pytest.mark.solve
 def test_bad_horizons_are_named(plan, models):
     with pytest.raises(ValueError, match="horizon must be 1 ... 20 intervals"):
         mpc.Replanner(plan, models["pinocchio"], horizon=21)

@@ -58,7 +58,8 @@ def add_parser(sub) -> None:
     parser.add_argument("--foot-margin", type=float, default=None, metavar="M",
                         help="m: the plan keeps the feet's centre of pressure this far inside the sole's ends "
                              f"(default {FOOT_MARGIN:g} with --engine mujoco, 0 on the simulator; a task "
-                             "with the humanoid's feet only)")
+                             "with the humanoid's feet only); the re-plans keep the task's own margin, the room "
+                             "the plan leaves")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write only the Results")
     parser.set_defaults(run=run, output_of=lambda args: args.out)
 
@@ -77,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
     N = args.N or (BUILTIN_INTERVALS if catalog.kind(args.task) == "builtin" else task.N)
     task = task.with_options(N=N, **({} if args.T is None else {"T": args.T}))
     margin = args.foot_margin if args.foot_margin is not None else (FOOT_MARGIN if args.engine == "mujoco" else 0.0)
-    task = with_foot_margin(task, margin, given=args.foot_margin is not None)
+    # the margin tightens the plan only: the re-plans use the room it keeps (Replanner's task)
+    replan_task, task = task, with_foot_margin(task, margin, given=args.foot_margin is not None)
     if args.horizon is not None and args.horizon > task.N:
         raise ValueError(f"--horizon {args.horizon} is longer than the task's {task.N} intervals")
     if not (math.isfinite(args.settle) and args.settle >= 0):
@@ -102,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             return DID_NOT_CONVERGE
         runs = mpc.closed_loop(plan, model, push=push, horizon=args.horizon, settle=args.settle, mode=args.mode,
                                qpsol=args.qpsol, hessian=args.hessian, damping=args.damping, engine=args.engine,
-                               log=lambda line: print(line, flush=True))
+                               replan_task=replan_task, log=lambda line: print(line, flush=True))
         with _writing(stage):
             plan.save(stage / "plan")
             for name, result in runs.items():

@@ -140,12 +140,16 @@ class Replanner:
         The RTI's Hessian, "cost" or "exact", and the cost Hessian's damping (:class:`RealTimeIteration`).
     fallbacks
         What an RTI period whose QP fails does instead, in order (``FALLBACKS``; see the module).
+    task
+        The re-plans' task (None: the plan's), with the plan's N and T: a plan made with tightened
+        constraints (the feet's margin) re-plans with the room it kept in reserve. Re-planning
+        from a measured state with the plan's own constraints, which it rides, can be infeasible.
     """
 
     def __init__(self, plan: Result, model, horizon: int | None = None, min_intervals: int = MIN_INTERVALS,
                  contacts: str | None = None, inactive: str | None = None, log=None, mode: str = "ipopt",
                  qpsol: str | None = None, qpsol_options: dict | None = None, hessian: str = "cost",
-                 damping: float = DAMPING, fallbacks: tuple[str, ...] = FALLBACKS):
+                 damping: float = DAMPING, fallbacks: tuple[str, ...] = FALLBACKS, task=None):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         unknown = [f for f in fallbacks if f not in FALLBACKS]
@@ -155,9 +159,13 @@ class Replanner:
         if mode == "rti":  # named before anything is built
             rti_qpsol(qpsol, hessian, damping)
         self.mode = mode
-        task = plan.definition
-        if task is None or task.grid is not None:
+        planned = plan.definition
+        if planned is None or planned.grid is not None:
             raise ValueError("re-planning needs a Result with its task, on a uniform grid")
+        task = planned if task is None else task
+        if (task.N, task.T) != (planned.N, planned.T):
+            raise ValueError(f"the re-plans' task has N = {task.N}, T = {task.T:g} s; the plan's "
+                             f"N = {planned.N}, T = {planned.T:g} s")
         self.plan, self.model, self.N = plan, model, task.N
         self.dt = task.T / task.N
         self.horizon = self.N if horizon is None else int(horizon)
@@ -313,13 +321,14 @@ def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon:
                 tol: float = simulate.TOL, open_loop: bool = True, log=None, mode: str = "ipopt",
                 qpsol: str | None = None, hessian: str = "cost", damping: float = DAMPING,
                 fallbacks: tuple[str, ...] = FALLBACKS, qpsol_options: dict | None = None,
-                engine: str = "simulator") -> dict[str, Result]:
+                engine: str = "simulator", replan_task=None) -> dict[str, Result]:
     """Run ``plan`` on the plant ``engine`` (:data:`ocp.engines.ENGINES`: our simulator, or
     MuJoCo with real feet, measuring its joints) under ``push``, re-planned every period, and
     (``open_loop``) replayed.
 
     ``mode`` is "ipopt" (a full re-solve every period) or "rti" (one SQP step with ``qpsol`` on
-    the ``hessian`` with ``qpsol_options``, and ``fallbacks`` where its QP fails: :class:`Replanner`).
+    the ``hessian`` with ``qpsol_options``, and ``fallbacks`` where its QP fails: :class:`Replanner`),
+    each re-plan on ``replan_task`` (None: the plan's task; :class:`Replanner`'s ``task``).
 
     Returns {"closed_loop": Result, "open_loop": Result} of the simulated motions, each over
     the plan's T plus ``settle`` s (or until it failed); the closed loop's validation has the
@@ -337,7 +346,7 @@ def closed_loop(plan: Result, model, push: simulate.Push | None = None, horizon:
     duration = task.T + settle
     out = {}
     replanner = Replanner(plan, model, horizon=horizon, log=log, mode=mode, qpsol=qpsol, hessian=hessian,
-                          damping=damping, fallbacks=fallbacks, qpsol_options=qpsol_options)
+                          damping=damping, fallbacks=fallbacks, qpsol_options=qpsol_options, task=replan_task)
     if log:
         how = "Ipopt" if mode == "ipopt" else f"one SQP step, {hessian} Hessian, {replanner.rti.qpsol}"
         log(f"closed loop on the {engine}: {task.name}, {'no push' if push is None else push.describe()}, re-planning every "

@@ -130,7 +130,7 @@ def main() -> int:
             print(f"  {integrator}: {result.summary()}; build {time.perf_counter() - t0 - seconds:.1f} s",
                   flush=True)
         rk4 = (cell(*shooting["rk4"][:2], f" ({shooting['rk4'][2]})") if "rk4" in shooting
-               else earlier.get(name, "not run") + " †")
+               else earlier.get(name, "no earlier run") + " †")
         radau, t_radau, steps = shooting["radau"] if "radau" in shooting else (None, None, None)
         costs = [sum(r.costs.values()) for r in (reference, hs, radau) if r is not None]
         lines.append("| " + " | ".join([

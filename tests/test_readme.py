@@ -8,6 +8,7 @@ import io
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from robot.report import graph_sizes
@@ -73,3 +74,24 @@ def test_the_committed_results_are_what_the_readmes_commands_write_now(tmp_path,
         assert [(p.name, p.status, p.iterations) for p in committed.phases] == \
             [(p.name, p.status, p.iterations) for p in now.phases]
         assert sum(committed.costs.values()) == pytest.approx(sum(now.costs.values()), rel=1e-6)
+
+
+@pytest.mark.solve
+def test_the_committed_mujoco_runs_are_what_the_readmes_commands_write_now(tmp_path):
+    """docs/supine_to_standing_feet (getup solve --foot-margin) and docs/supine_to_standing_mujoco
+    (getup execute of it): planned and executed again now, the same plan and the same outcome."""
+    from ocp.cli import main
+    from ocp.result import Result
+
+    assert main(["solve", "supine_to_standing", "--N", "200", "--foot-margin", "0.02", "--no-figures", "--quiet",
+                 "--out", str(tmp_path / "plan")]) == 0
+    committed, now = Result.load(DOCS / "supine_to_standing_feet"), Result.load(tmp_path / "plan")
+    assert committed.definition == now.definition and committed.options == now.options
+    assert sum(committed.costs.values()) == pytest.approx(sum(now.costs.values()), rel=1e-6)
+    main(["execute", str(tmp_path / "plan"), "--controller", "feedback", "--no-figures", "--out", str(tmp_path / "run")])
+    committed, now = Result.load(DOCS / "supine_to_standing_mujoco" / "feedback"), Result.load(tmp_path / "run" / "feedback")
+    # the same motion (MuJoCo is deterministic on one machine; contacts may round otherwise elsewhere)
+    for run in (committed, now):
+        assert run.validation["simulation"]["failure"] is None
+        assert max(run.validation["simulation"]["final_angle_errors"]) < np.radians(2.0)
+    assert committed.validation["engine"]["worst_tilt"] == pytest.approx(now.validation["engine"]["worst_tilt"], abs=0.01)

@@ -114,7 +114,8 @@ class MultipleShooting:
         along the reference motions at the thesis's contact parameters (``benchmarks/shooting.py``),
         hence h < 0.97 ms: 0.8 ms leaves a margin. Softer contact (larger xdot_ref, smaller kappa)
         allows longer steps. The Radau IIA method is stable for any step, so its default is set by
-        accuracy: one step of 50 ms re-integrates within 1 mrad of CVODES (``benchmarks/shooting.py``).
+        accuracy: one step per interval of 50 ms re-integrates within 0.16 to 1.4 mrad of CVODES on
+        the humanoid's four tasks (``benchmarks/shooting.py``).
     path_at_substeps
         Also impose the path constraints at the start of every inner sub-step.
     integrator

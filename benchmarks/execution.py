@@ -12,7 +12,6 @@ then run on MuJoCo over T + 1 s. Prints the tables and writes them as BENCHMARKS
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
 import time
@@ -24,7 +23,7 @@ import robot
 from ocp import mpc, strategies
 from ocp.engines.execute import Hold, execute
 from ocp.engines.mujoco import FOOT_MARGIN, MujocoPlant
-from ocp.humanoid.tasks import TASK_NAMES, FootConstraint, humanoid_task
+from ocp.humanoid.tasks import TASK_NAMES, humanoid_task, with_foot_margin
 from ocp.result import Result
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -90,9 +89,7 @@ def main() -> None:
             "| --- | --- | --- | --- |"]
     for name in args.tasks:
         base = humanoid_task(name).with_options(N=200)
-        feet = tuple(dataclasses.replace(t, margin=args.margin) if isinstance(t, FootConstraint) else t
-                     for t in base.constraints)
-        task = dataclasses.replace(base, constraints=feet)
+        task = with_foot_margin(base, args.margin)
         kept = args.plans / f"{name}_margin_{args.margin:g}" if args.plans else None
         if kept and (kept / "result.json").is_file() and Result.load(kept).definition == task:
             plan = Result.load(kept)

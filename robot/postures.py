@@ -107,15 +107,22 @@ class FootLoad:
         return bool(self.fn > 0 and np.all(self.margins >= 0))
 
 
+def static_torques(model: Model, q, contacts: tuple[str, ...], contact: ContactModel):
+    """(u, f): the joint torques g(q) - J^T f that hold ``q`` still on the smooth contacts at
+    ``contacts``, and their forces f (2 x points: at rest friction is tanh(0) = 0). ``q`` numeric
+    (DM results) or casadi symbols."""
+    points = model.points(q)
+    f = type(points).zeros(2, model.n_points)
+    for name in contacts:
+        k = model.point_index(name)
+        f[1, k] = contact.normal_force(points[1, k])
+    return model.gravity(q) - model.contact_torques(q, f), f
+
+
 def _static_load_function(model: Model, contacts: tuple[str, ...], contact: ContactModel) -> ca.Function:
     """(q) -> [u1, ft, fn] for the posture held still with smooth contacts at ``contacts``."""
     q = ca.SX.sym("q", model.nq)
-    points = model.points(q)
-    f = ca.SX.zeros(2, model.n_points)
-    for name in contacts:
-        k = model.point_index(name)
-        f[1, k] = contact.normal_force(points[1, k])  # at rest friction is tanh(0) = 0
-    u = model.gravity(q) - model.contact_torques(q, f)
+    u, f = static_torques(model, q, contacts, contact)
     # Hinge reaction from the equilibrium of the whole body: m (a_C - g) - sum f, with a_C = 0.
     hinge = -model.total_mass * ca.DM(model.gravity_vector) - ca.sum2(f)
     return ca.Function("static_foot_load", [q], [ca.vertcat(u[0], hinge)], ["q"], ["u1_ft_fn"])

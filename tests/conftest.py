@@ -36,9 +36,7 @@ def model(request, models) -> robot.Model:
 def raise_arms():
     """Makes the task of a short plan to follow: standing, raising the arms by 40 degrees in 1 s,
     N = 20; ``margin`` (m) keeps the feet's centre of pressure inside the sole (for MuJoCo)."""
-    import dataclasses
-
-    from ocp.humanoid import foot_of, humanoid_task
+    from ocp.humanoid import foot_of, humanoid_task, with_foot_margin
     from robot import postures
 
     base = humanoid_task("supine_to_standing")
@@ -47,12 +45,7 @@ def raise_arms():
     goal, _ = postures.nearest_feasible(robot.humanoid("closed_form"), raised, base.contacts, base.contact,
                                         foot_of(base))
     task = base.with_options(name="raise_arms", start=base.goal, goal=tuple(goal), N=20, T=1.0)
-
-    def make(margin: float = 0.0):
-        return dataclasses.replace(task, constraints=tuple(dataclasses.replace(t, margin=margin)
-                                                           for t in task.constraints))
-
-    return make
+    return lambda margin=0.0: with_foot_margin(task, margin)
 
 
 @pytest.fixture(scope="session")

@@ -101,10 +101,10 @@ def test_a_plan_with_a_foot_margin_re_plans_with_the_room_it_kept(models):
     """Standing -> supine planned with the feet's centre of pressure 2 cm inside the sole rides
     that margin from its start: a re-plan from a state 0.05 deg off the plan (what MuJoCo measures
     after 25 ms) is infeasible under the plan's own margin, and solves on the whole sole."""
-    from ocp.cli.common import with_foot_margin
+    from ocp.humanoid import with_foot_margin
 
     whole_sole = humanoid_task("standing_to_supine")
-    plan = Problem(with_foot_margin(whole_sole, 0.02, given=True), model=models["pinocchio"]).solve()
+    plan = Problem(with_foot_margin(whole_sole, 0.02), model=models["pinocchio"]).solve()
     assert plan.success, plan.summary()
     q = plan.q[1] + np.radians([0.05, 0, 0, 0, 0])
     tight = mpc.Replanner(plan, models["pinocchio"])

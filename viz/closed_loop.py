@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import math
 import tempfile
 from pathlib import Path
@@ -22,7 +21,7 @@ import numpy as np
 
 from ocp.storage import write_atomic
 from viz import failure_mark
-from viz.figures import joints
+from viz.figures import joints, write_png
 
 GHOST = [0.55, 0.55, 0.95, 0.35]  # RGBA of the plan's ghost
 
@@ -97,13 +96,8 @@ def resolve_times(closed):
 
 def write_figures(plan, closed, open_loop, directory) -> list[Path]:
     """``tracking.png`` and ``resolve_times.png`` into ``directory``."""
-    paths = []
-    for name, fig in (("tracking", tracking(plan, closed, open_loop)), ("resolve_times", resolve_times(closed))):
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=110)
-        plt.close(fig)
-        paths.append(write_atomic(Path(directory) / f"{name}.png", buffer.getvalue()))
-    return paths
+    return [write_png(fig, Path(directory) / f"{name}.png")
+            for name, fig in (("tracking", tracking(plan, closed, open_loop)), ("resolve_times", resolve_times(closed)))]
 
 
 def _foot_motion(result, times):

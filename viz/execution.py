@@ -10,15 +10,14 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ocp.storage import write_atomic
 from viz import failure_mark
 from viz.closed_loop import _push_span, export_html, tracking
+from viz.figures import write_png
 
 
 def _planned_cop(plan) -> np.ndarray:
@@ -92,18 +91,11 @@ def contact_forces(plan, executed):
     return fig
 
 
-def _png(fig, path: Path) -> Path:
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    return write_atomic(path, buffer.getvalue())
-
-
 def write_engine_figures(plan, executed, directory) -> list[Path]:
     """foot.png and contact_forces.png of ``executed`` (a run on MuJoCo) into ``directory``."""
     directory = Path(directory)
-    return [_png(foot(plan, executed), directory / "foot.png"),
-            _png(contact_forces(plan, executed), directory / "contact_forces.png")]
+    return [write_png(foot(plan, executed), directory / "foot.png"),
+            write_png(contact_forces(plan, executed), directory / "contact_forces.png")]
 
 
 def write_execution(plan, runs: dict, directory) -> list[Path]:
@@ -111,7 +103,7 @@ def write_execution(plan, runs: dict, directory) -> list[Path]:
     run's (else the only one's) foot, forces and animation, every run in the tracking figure."""
     directory = Path(directory)
     main = runs.get("feedback") or next(iter(runs.values()))
-    paths = [_png(tracking(plan, main, runs.get("open_loop") if main is not runs.get("open_loop") else None,
+    paths = [write_png(tracking(plan, main, runs.get("open_loop") if main is not runs.get("open_loop") else None,
                            label="feedback" if "feedback" in runs else "open loop"), directory / "tracking.png")]
     if "engine" in main.validation:
         paths += write_engine_figures(plan, main, directory)

@@ -292,19 +292,20 @@ def figures_for(result) -> dict:
     return out
 
 
+def write_png(fig, path: str | Path, dpi: int = 110) -> Path:
+    """``fig`` as a PNG at ``path``, closed; whole or not at all: a full disk leaves the old PNG,
+    not a truncated one."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    plt.close(fig)
+    return write_atomic(Path(path), buffer.getvalue())
+
+
 def write_all(result, directory: str | Path, dpi: int = 110) -> list[Path]:
     """Every figure of a Result (:func:`figures_for`) as PNG files in ``directory``; returns their paths."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, make in figures_for(result).items():
-        fig = make(result)
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=dpi)
-        plt.close(fig)
-        # Whole or not at all: a full disk leaves the old PNG, not a truncated one.
-        paths.append(write_atomic(directory / f"{name}.png", buffer.getvalue()))
-    return paths
+    return [write_png(make(result), directory / f"{name}.png", dpi) for name, make in figures_for(result).items()]
 
 
 def fidelity(result, report=None, model=None):

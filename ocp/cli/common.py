@@ -102,22 +102,16 @@ TASK_HELP = "a built-in task's name (see `getup tasks`) or a .toml task file"
 
 
 def with_foot_margin(task, margin: float, given: bool):
-    """``task`` with its feet's centre-of-pressure margin (m); a margin asked of a task without the
-    humanoid's feet is an error, the default one is left out."""
-    import dataclasses
-    import math
+    """``task`` planned ``--foot-margin`` m inside its feet's soles (:func:`ocp.humanoid.with_foot_margin`);
+    a margin asked of a task without the humanoid's feet is an error, the default one is left out."""
+    from ocp.humanoid import foot_of
+    from ocp.humanoid import with_foot_margin as tightened
 
-    from ocp.humanoid.tasks import FootConstraint
-
-    if not (math.isfinite(margin) and margin >= 0):
-        raise ValueError(f"--foot-margin must be a non-negative number of metres, got {margin}")
-    if not any(isinstance(t, FootConstraint) for t in task.constraints):
+    if foot_of(task) is None:
         if given and margin:
             raise ValueError(f"--foot-margin: the task {task.name} has no feet (no foot constraint)")
         return task
     try:
-        terms = tuple(dataclasses.replace(t, margin=margin) if isinstance(t, FootConstraint) else t
-                      for t in task.constraints)
-    except ValueError as err:
+        return tightened(task, margin)
+    except ValueError as err:  # FootConstraint names what is wrong with the margin
         raise ValueError(f"--foot-margin: {err}") from None
-    return dataclasses.replace(task, constraints=terms)

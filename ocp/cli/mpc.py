@@ -9,6 +9,7 @@ import sys
 from ocp import mpc
 from ocp.cli.common import (DID_NOT_CONVERGE, TASK_HELP, _folder, _positive_float, _positive_int, _writing,
                             defaults_of, pseudo_static_default, with_foot_margin)
+from ocp.engines import ENGINES
 from ocp.engines.mujoco import FOOT_MARGIN
 from ocp.storage import staged
 from robot import BACKENDS, DEFAULT_BACKEND, HumanoidParams
@@ -52,7 +53,7 @@ def add_parser(sub) -> None:
                         help="the rti mode's QP solver, a casadi conic (default "
                              + ", ".join(f"{solver} on the {hessian} Hessian" for hessian, solver in mpc.QPSOL.items())
                              + ")")
-    parser.add_argument("--engine", choices=("simulator", "mujoco"), default="simulator",
+    parser.add_argument("--engine", choices=ENGINES, default="simulator",
                         help="the plant: simulator (the plan's model and contact law, the feet held by their "
                              "margins) or mujoco (MuJoCo, a foot free in the plane, measured joints) (default simulator)")
     parser.add_argument("--foot-margin", type=float, default=None, metavar="M",
@@ -127,4 +128,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"getup mpc: the closed loop did not reach the goal: {runs['closed_loop'].failure}", file=sys.stderr)
         return DID_NOT_CONVERGE
     return 0
-

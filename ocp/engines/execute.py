@@ -18,6 +18,7 @@ import numpy as np
 from ocp import engines
 from ocp.engines import DAMPING_RATIO, FREQUENCY, check_servo, servo_gains
 from ocp.mpc.replan import SETTLE, OpenLoop
+from robot import postures
 
 CONTROLLERS = ("open_loop", "feedback")
 FEEDBACK_PERIOD = 0.001  # s: the PD's rate (MuJoCo's step)
@@ -65,13 +66,9 @@ class Hold:
 
 
 def static_torques(model, task, q) -> np.ndarray:
-    """The torques that hold ``q`` still on the task's contact law: g(q) - J^T F(q) (N m)."""
-    heights = np.array(model.points(q))[1]
-    forces = np.zeros((2, model.n_points))
-    for point in task.contacts:
-        k = model.point_index(point)
-        forces[:, k] = np.array(task.contact.forces(heights[k], 0.0)).ravel()
-    return np.array(model.gravity(q)).ravel() - np.array(model.contact_torques(q, forces)).ravel()
+    """The torques that hold ``q`` still on the task's contact law (N m, :func:`robot.postures.static_torques`)."""
+    return np.array(postures.static_torques(model, np.asarray(q, dtype=float), tuple(task.contacts),
+                                            task.contact)[0]).ravel()
 
 
 def execute(plan, model, engine: str = "mujoco", controller: str = "feedback", push=None, settle: float = SETTLE,

@@ -46,6 +46,8 @@ from dataclasses import asdict
 
 import numpy as np
 
+from robot.foot import MARGINS, margins
+
 RADIUS = 0.02  # m: every contact sphere's radius, and how far below y = 0 the floor lies
 #: m: how high above the ankle, in the plan's coordinates, MuJoCo's points touch the floor: the
 #: height where the plan's contact law carries 288 N (its supports carry 200 to 400 N at rest), so
@@ -126,8 +128,9 @@ def mjcf(model, task, foot=None) -> str:
                           contype="1", conaffinity="0", mass="0", **contact)
         body.append(base)
     bodies = {b.get("name"): b for b in root.iter("body")}
+    base_points = _base_points(model)
     for name in model.point_names:
-        if name in bodies and not _is_base(model, name):
+        if name in bodies and name not in base_points:
             ET.SubElement(bodies[name], "geom", name=f"{name}_contact", type="sphere", size=f"{RADIUS:g}",
                           contype="1", conaffinity="0", mass="0", **contact)
     u_lower, u_upper = input_bounds(model, task)["u"]
@@ -154,10 +157,10 @@ def joint_names(model) -> tuple[str, ...]:
     return tuple(names)
 
 
-def _is_base(model, point: str) -> bool:
-    """Whether ``point`` is fixed to the ground in the plan (the humanoid's ankle): no joint moves it."""
+def _base_points(model) -> tuple[str, ...]:
+    """The points fixed to the ground in the plan (the humanoid's ankle): no joint moves them."""
     q = np.linspace(0.3, 0.7, model.nq)  # a generic posture, away from any singular one
-    return bool(np.allclose(np.array(model.point_jacobian(q, point)), 0.0))
+    return tuple(n for n in model.point_names if np.allclose(np.array(model.point_jacobian(q, n)), 0.0))
 
 
 # -- running it --------------------------------------------------------------------------------
@@ -191,6 +194,7 @@ class MujocoPlant:
         import mujoco
 
         from ocp.fidelity.simulate import link_index
+        from ocp.formulation import joint_bounds
         from ocp.humanoid.tasks import foot_of
 
         if not sample >= TIMESTEP:
@@ -208,14 +212,18 @@ class MujocoPlant:
         self.qvel = np.array([joint(n).dofadr[0] for n in self.joints])
         self.foot_qpos = np.array([joint(n).qposadr[0] for n in FOOT_JOINTS]) if self.foot else None
         self.points = [self.mj.body(n).id for n in model.point_names]
+        base_points = _base_points(model)
+        self.base_index = [k for k, n in enumerate(model.point_names) if n in base_points]
         self.point_geoms = {self.mj.geom(f"{n}_contact").id: k for k, n in enumerate(model.point_names)
-                            if not _is_base(model, n)}
+                            if n not in base_points}
         self.sole_geoms = {self.mj.geom(n).id: i for i, n in enumerate(("toe", "heel"))} if self.foot else {}
+        #: m: where the toe's and the heel's spheres touch, along the sole from the ankle (toe < 0)
+        self.sole_along = np.array([-self.foot.a01, self.foot.a02]) if self.foot else np.zeros(2)
         self.floor = self.mj.geom("floor").id
         self.heaviest = int(np.argmax(model.links.masses))
         self.heavy_body = self.mj.body(model.link_names[self.heaviest]).id
         self.push_body = None if push is None else self.mj.body(model.link_names[link_index(model, push.link)]).id
-        self.q_lower, self.q_upper = (np.asarray(b, dtype=float) for b in _joint_bounds(model, task))
+        self.q_lower, self.q_upper = (np.asarray(b, dtype=float) for b in joint_bounds(model, task))
         self._plan_height = None
         if plan is not None:
             heights = [float(np.array(model.link_com(q, self.heaviest)).ravel()[1]) for q in plan.q]
@@ -240,14 +248,13 @@ class MujocoPlant:
         """(x, lift, tilt): m, m, rad; zeros without a foot."""
         return self.data.qpos[self.foot_qpos].copy() if self.foot else np.zeros(3)
 
-    def contact_forces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The floor's forces on the robot now: per point (P, [F_t, F_n]), per sole sphere
-        (2, [F_t, F_n]: toe, heel), and each sole contact's x along the sole from the ankle."""
+    def contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """The floor's forces on the robot now: per point (P, [F_t, F_n]) and per sole sphere
+        (2, [F_t, F_n]: toe, heel)."""
         import mujoco
 
         points = np.zeros((len(self.points), 2))
         sole = np.zeros((2, 2))
-        along = np.zeros(2)
         f6 = np.zeros(6)
         for i in range(self.data.ncon):
             c = self.data.contact[i]
@@ -261,10 +268,7 @@ class MujocoPlant:
                 points[self.point_geoms[other]] += force
             elif other in self.sole_geoms:
                 sole[self.sole_geoms[other]] += force
-        if self.foot:
-            for name, k in self.sole_geoms.items():
-                along[k] = (-self.foot.a01, self.foot.a02)[k]
-        return points, sole, along
+        return points, sole
 
     # -- running -------------------------------------------------------------------------------
 
@@ -301,6 +305,7 @@ class MujocoPlant:
         else:
             bias[:, 1:3] = 0.0
             self.data.ctrl[:] = np.asarray(controller(t, *self.state()), dtype=float)
+
     def run(self, q0, v0, controller, period: float, duration: float, log=None, extra=None):
         """Closed loop from (q0, v0) at t = 0 (foot flat at the origin): every ``period`` s,
         ``u = controller(t, q, v)`` (N m, MuJoCo clips it to the motors' ranges), held for the
@@ -317,7 +322,7 @@ class MujocoPlant:
         steps_per_period = max(1, int(round(period / TIMESTEP)))
         self.reset(q0, v0)
         started = time.perf_counter()
-        record = {k: [] for k in ("t", "q", "v", "points", "foot", "u", "forces", "sole", "along", "com")}
+        record = {k: [] for k in ("t", "q", "v", "points", "foot", "u", "forces", "sole")}
         failure = None
 
         def sample(t):
@@ -342,11 +347,10 @@ class MujocoPlant:
             if self.push_body is not None:
                 self.data.xfrc_applied[self.push_body, :2] = self.push.at(t + 0.5 * TIMESTEP)
             if step % self.every == 0:  # the forces acting over this output step, at its start
-                points, sole, along = self.contact_forces()
+                points, sole = self.contact_forces()
                 record["u"].append(self.data.actuator_force.copy())
                 record["forces"].append(points)
                 record["sole"].append(sole)
-                record["along"].append(along)
             mujoco.mj_step(self.mj, self.data)
             step += 1
             if step % self.every == 0:
@@ -357,7 +361,7 @@ class MujocoPlant:
         if len(record["t"]) < 2:
             raise Violation(0.0, f"the run failed before its first output step: {failure['what']}")
         n = len(record["t"])
-        for key in ("u", "forces", "sole", "along"):
+        for key in ("u", "forces", "sole"):
             record[key] = record[key][: n - 1]
         if failure and log:
             log(f"t = {failure['time']:.3f} s: FAILED: {failure['what']}")
@@ -372,17 +376,13 @@ class MujocoPlant:
         u, forces = np.array(record["u"]), np.array(record["forces"])
         sole, foot = np.array(record["sole"]), np.array(record["foot"])
         base = sole.sum(axis=1)  # the floor's force on the foot: the plan's base reaction
-        base_index = [k for k, n in enumerate(model.point_names) if _is_base(model, n)]
-        if base_index:
-            forces[:, base_index[0]] = base
+        if self.base_index:
+            forces[:, self.base_index[0]] = base
         normal = sole[:, :, 1].sum(axis=1)
-        along = np.array(record["along"])
         with np.errstate(invalid="ignore", divide="ignore"):
-            cop = np.where(normal > 1e-9, (sole[:, :, 1] * along).sum(axis=1) / normal, np.nan)
+            cop = np.where(normal > 1e-9, sole[:, :, 1] @ self.sole_along / normal, np.nan)
         constraints, series = {}, {"foot": foot}
         if self.foot is not None:
-            from robot.foot import margins
-
             moment = np.nan_to_num(cop) * normal  # the ankle torque the plan's foot constraint bounds
             constraints["foot"] = np.array(margins(moment, base[:, 0], normal, self.foot.a01, self.foot.a02,
                                                    self.foot.mu)).reshape(5, -1).T
@@ -409,7 +409,7 @@ class MujocoPlant:
                 "push": None if self.push is None else asdict(self.push),
                 "final_angle_errors": error.tolist(), "final_rates": speed.tolist(),
                 "goal_tol": GOAL_TOL, "rest_tol": REST_TOL, "sample": self.sample,
-                "constraints": [f"foot: {m}" for m in _margin_names()] if self.foot else [],
+                "constraints": [f"foot: {m}" for m in MARGINS] if self.foot else [],
                 "min_margin": float(np.nanmin(constraints["foot"])) if constraints else math.inf,
                 "wall_time": wall_time,
             },
@@ -440,14 +440,3 @@ class MujocoPlant:
             versions=versions(),
         )
 
-
-def _margin_names():
-    from robot.foot import MARGINS
-
-    return MARGINS
-
-
-def _joint_bounds(model, task):
-    from ocp.formulation import joint_bounds
-
-    return joint_bounds(model, task)

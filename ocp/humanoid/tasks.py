@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import ClassVar
 
 from ocp.tasks import Task
@@ -148,3 +148,12 @@ def humanoid_task(name: str, params=None, model=None, contact: ContactModel | No
 def foot_of(task: Task) -> Foot | None:
     """The feet of a task with a :class:`FootConstraint`, else None."""
     return next((t.foot for t in task.constraints if isinstance(t, FootConstraint)), None)
+
+
+def with_foot_margin(task: Task, margin: float) -> Task:
+    """``task`` with the centre of pressure of every :class:`FootConstraint` kept ``margin`` (m)
+    inside the sole (a plan for a real foot); ``task`` itself if it has no feet."""
+    if foot_of(task) is None:
+        return task
+    return replace(task, constraints=tuple(replace(t, margin=margin) if isinstance(t, FootConstraint) else t
+                                           for t in task.constraints))

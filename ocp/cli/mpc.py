@@ -123,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
     for name, result in runs.items():
         print(f"{name}: {mpc.summary(result)}")
     print(f"wrote {out / 'plan'}, {out / 'closed_loop'} and {out / 'open_loop'}"
-          + (f", tracking.png, resolve_times.png and animation.html into {out}" if args.figures else ""))
+          + (f", tracking.png, resolve_times.png{', foot.png, contact_forces.png' if args.engine == 'mujoco' else ''}"
+             f" and animation.html into {out}" if args.figures else ""))
     if not runs["closed_loop"].success:
         print(f"getup mpc: the closed loop did not reach the goal: {runs['closed_loop'].failure}", file=sys.stderr)
         return DID_NOT_CONVERGE

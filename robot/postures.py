@@ -202,7 +202,9 @@ def nearest_feasible(
     batch = np.tile(q[:, None], (1, shifts.size))
     batch[0] += shifts
     u1, ft, fn = np.array(load.map(shifts.size)(batch))
-    ok = np.array([_foot_load(*v, foot).feasible for v in zip(u1, ft, fn)])
+    # Every shift's margins in one call (FootLoad.feasible on each: 5265 calls took 1.5 s).
+    margins = np.array(foot.margins(*(ca.DM(v).T for v in (u1, ft, fn))))
+    ok = (fn > 0) & np.all(margins >= 0, axis=0)
     ok &= (batch[0] >= model.q_lower[0]) & (batch[0] <= model.q_upper[0])
     if not ok.any():
         raise ValueError(

@@ -313,11 +313,16 @@ class BlockNLP:
         parameter vector is then [p, W_1, ..., W_budget_rows], each W_j ``len(weights)`` long.
     weights
         Indices in p of the cost weights a budget replaces (needed with ``budget_rows``).
+    row_order
+        The stages' rows in the order the NLP has them: entry i is the row (counted stage after
+        stage, each stage's pieces one after another) that is the NLP's row i. None: that order
+        itself. A stage-wise solver needs each stage's rows beside its interval's
+        (:mod:`ocp.fatrop`).
     """
 
     def __init__(self, n_variables: int, n_parameters: int, stages: list[Stage],
                  functions: dict[str, dict[str, ca.Function]] | None = None, parallel: int = 1,
-                 budget_rows: int = 0, weights=()):
+                 budget_rows: int = 0, weights=(), row_order=None):
         self.nx = nx = n_variables
         self.stages = stages
         self.x = x = ca.MX.sym("x", nx)
@@ -332,7 +337,16 @@ class BlockNLP:
         mapping = ("thread", parallel) if parallel > 1 else ("serial",)
         lam_f = ca.MX.sym("lam_f")
         n_rows = int(sum(s.g.numel() * s.count for s in stages))
+        order = np.arange(n_rows) if row_order is None else np.asarray(row_order, dtype=np.int64)
+        if sorted(order.tolist()) != list(range(n_rows)):
+            raise ValueError(f"row_order must be a permutation of the stages' {n_rows} rows")
+        if row_order is not None and budget_rows:
+            raise ValueError("budget rows cannot be reordered with the stages' rows")
+        place = np.empty(n_rows, dtype=np.int64)
+        place[order] = np.arange(n_rows)  # the NLP's row of each stage row
+        self.row_order = order
         lam_g = ca.MX.sym("lam_g", n_rows + self.budget_rows)
+        lam_stage = lam_g[place.tolist()] if row_order is not None else lam_g  # in the stages' order
         if self.budget_rows:
             for stage in stages:
                 _check_linear(stage, weights)
@@ -379,7 +393,7 @@ class BlockNLP:
             # Jacobian: local rows are offset by the piece's position in g.
             jr, jc = (np.asarray(t, dtype=np.int64) for t in stage.jac.sparsity().get_triplet())
             pieces = np.arange(K)
-            jac_rows.append((row + pieces[:, None] * ng + jr[None, :]).ravel())
+            jac_rows.append(place[(row + pieces[:, None] * ng + jr[None, :]).ravel()])
             jac_cols.append(stage.index[jc, :].T.ravel())
             jac_vals.append(ca.vec(fn["jac"].map(K, *mapping)(Z, P, D)))
             # Hessian: local upper triangle to global upper triangle; shared entries add up.
@@ -387,16 +401,17 @@ class BlockNLP:
             a, b = stage.index[hr, :].T.ravel(), stage.index[hc, :].T.ravel()
             hess_rows.append(np.minimum(a, b))
             hess_cols.append(np.maximum(a, b))
-            LAM = ca.reshape(lam_g[row:row + ng * K], ng, K)
+            LAM = ca.reshape(lam_stage[row:row + ng * K], ng, K)
             hess_vals.append(ca.vec(fn["hess"].map(K, *mapping)(Z, ca.repmat(p_hess, 1, K), D, LAM,
                                                                  ca.repmat(sigma, 1, K))))
             row += ng * K
         self.n_stage_rows = row
         self.ng = row + self.budget_rows
         # Budgets are unbounded here: their bounds come with each solve (see :meth:`bounds`).
-        self.lbg = np.concatenate(lbg + [np.full(self.budget_rows, -np.inf)])
-        self.ubg = np.concatenate(ubg + [np.full(self.budget_rows, np.inf)])
-        g = ca.vertcat(*g_parts, *budget_c)
+        self.lbg = np.concatenate([np.concatenate(lbg)[order], np.full(self.budget_rows, -np.inf)])
+        self.ubg = np.concatenate([np.concatenate(ubg)[order], np.full(self.budget_rows, np.inf)])
+        g_stages = ca.vertcat(*g_parts)
+        g = ca.vertcat(g_stages[order.tolist()] if row_order is not None else g_stages, *budget_c)
 
         gi = np.concatenate(grad_idx)
         S = _summing(nx, gi)

@@ -44,6 +44,9 @@ IPOPT_DEFAULTS = {
     "fixed_variable_treatment": "make_parameter_nodual",
 }
 LINEAR_SOLVERS = ("mumps", "spral")  # what the casadi wheel's Ipopt has
+#: The NLP solvers: Ipopt (MUMPS on the whole KKT matrix) and FATROP (a Riccati recursion over the
+#: stages of the NLP's stage-wise form, :mod:`ocp.fatrop`).
+SOLVERS = ("ipopt", "fatrop")
 
 #: Extra Ipopt settings for the dynamic stage when it starts from the pseudo-static primal and
 #: dual solution (the thesis's future-work item of Chapter 6): keep the start, small barrier.
@@ -79,6 +82,7 @@ class NLP:
     readouts: dict[str, ca.Function]
     modelled: ca.Function  # the contact model's forces on every interval, for initial guesses
     build_time: float
+    functions: dict = field(default_factory=dict)  # each stage's derivative Functions (compiled or not)
     solvers: dict = field(default_factory=dict)
     progress: progressing.Progress | None = None  # a long phase's progress lines
 
@@ -90,6 +94,20 @@ class NLP:
             values = values if isinstance(values, (list, tuple)) else [values]
             out[stage.name] = {k: np.array(v).T for k, v in zip(self.readouts[stage.name].name_out(), values)}
         return out
+
+    def stagewise(self):
+        """This NLP in FATROP's stage-wise form (:class:`ocp.fatrop.StagewiseNLP`), built once."""
+        if "stagewise" not in self.solvers:
+            from ocp.fatrop import StagewiseNLP
+
+            self.solvers["stagewise"] = StagewiseNLP.of(self, self.functions)
+        return self.solvers["stagewise"]
+
+    def fatrop(self, options: dict, name: str, verbose: bool) -> ca.Function:
+        key = ("fatrop", repr(sorted(options.items())), verbose)
+        if key not in self.solvers:
+            self.solvers[key] = self.stagewise().solver(name, options, verbose=verbose)
+        return self.solvers[key]
 
     def solver(self, options: dict, name: str) -> ca.Function:
         key = repr(sorted(options["ipopt"].items()))
@@ -132,7 +150,14 @@ def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, par
     progress = (progressing.Progress(f"progress_{next(_PROGRESS_NAMES)}", layout.n_variables, block.ng)
                 if layout.n_variables > progressing.VARIABLES else None)
     return NLP(model, form, scheme, layout, stages, block, readouts, modelled, time.perf_counter() - t0,
-               progress=progress)
+               functions=functions, progress=progress)
+
+
+def check_fatrop(options: dict) -> dict:
+    for key, value in options.items():
+        if not isinstance(key, str) or not isinstance(value, (bool, int, float)) or not np.isfinite(value):
+            raise ValueError(f"FATROP option {key!r} must be a finite number or a boolean, got {value!r}")
+    return dict(options)
 
 
 def check_ipopt(options: dict) -> dict:
@@ -172,8 +197,14 @@ class Problem:
         Threads evaluating the pieces (casadi's map with "thread").
     ipopt
         Extra Ipopt options.
+    solver
+        ``"ipopt"`` or ``"fatrop"`` (:data:`SOLVERS`): FATROP solves the NLP's stage-wise form
+        (:mod:`ocp.fatrop`; a scheme of interval and node stages, no budget rows) and returns its
+        multipliers, but takes no initial ones (a warm start is primal only).
+    fatrop
+        Extra FATROP options (:data:`ocp.fatrop.FATROP_DEFAULTS` are its defaults here).
     verbose
-        Print Ipopt's iteration log.
+        Print the solver's iteration log.
     budget_rows
         Rows bounding totals of cost terms over the horizon (:mod:`ocp.budget`), built into the
         dynamic phase; each solve then gives that many ``Values(budgets=[Budget(...), ...])``.
@@ -181,7 +212,7 @@ class Problem:
 
     def __init__(self, task: Task, model: robot.Model, transcription="midpoint", contacts: str = "augmented",
                  inactive: str = "minimal", compiled: bool = True, parallel: int = 1, ipopt: dict | None = None,
-                 verbose: bool = False, budget_rows: int = 0):
+                 verbose: bool = False, budget_rows: int = 0, solver: str = "ipopt", fatrop: dict | None = None):
         if not isinstance(task, Task):
             raise ValueError(f"task must be an ocp.Task, got {type(task).__name__} (a built-in task's name: "
                              "ocp.humanoid_task(name), a task file: ocp.task_file.load(path))")
@@ -203,13 +234,18 @@ class Problem:
         self.ipopt = check_ipopt(ipopt or {})
         self.budget_rows = budgeting.check_count(budget_rows)
         self.verbose = verbose
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
+        if solver == "fatrop" and self.budget_rows:
+            raise ValueError("FATROP takes no budget rows (they sum over every stage): use solver='ipopt'")
+        self.solver, self.fatrop = solver, check_fatrop(fatrop or {})
 
     def for_task(self, task: Task) -> "Problem":
         """A Problem of the same kind (model, scheme, formulation, settings) on another task, e.g.
         another grid (the coarse start, mesh refinement)."""
         return Problem(task, self.model, transcription=self.scheme, contacts=self.contacts, inactive=self.inactive,
                        compiled=self.compiled, parallel=self.parallel, ipopt=self.ipopt, verbose=self.verbose,
-                       budget_rows=self.budget_rows)
+                       budget_rows=self.budget_rows, solver=self.solver, fatrop=self.fatrop)
 
     def layout(self) -> Layout:
         """The NLP's variable blocks, without building it."""
@@ -328,6 +364,9 @@ class Problem:
         check_task(self.model, task)
         if hasattr(self.scheme, "check"):
             self.scheme.check(task)
+        if warm_start and self.solver == "fatrop":
+            raise ValueError("warm_start starts the dynamic phase from multipliers, which FATROP does not take: "
+                             "use solver='ipopt'")
         moving = boundary.moving
         if moving and "start_velocity" not in inspect.signature(self.scheme.bounds).parameters:
             raise ValueError(f"the {self.scheme.name} transcription does not take {', '.join(moving)}")
@@ -337,7 +376,13 @@ class Problem:
         options = {"transcription": self.scheme.name, "transcription_options": scheme_options(self.scheme),
                    "contacts": self.contacts, "inactive": self.inactive,
                    "pseudo_static": pseudo_static, "warm_start": warm_start, "N": task.N, "T": task.T,
-                   "ipopt": {**IPOPT_DEFAULTS, **self.ipopt}, "compiled": self.compiled}
+                   "solver": self.solver, "compiled": self.compiled}
+        if self.solver == "ipopt":
+            options["ipopt"] = {**IPOPT_DEFAULTS, **self.ipopt}
+        else:
+            from ocp.fatrop import FATROP_DEFAULTS
+
+            options["fatrop"] = {**FATROP_DEFAULTS, **self.fatrop}
         options.update({k: np.asarray(v).tolist() for k, v in moving.items()})  # a re-plan says where it started
 
         phases, x, duals, nlp, sol, previous = [], None, None, None, None, None
@@ -348,8 +393,6 @@ class Problem:
             nlp = self.nlp(static)
             if guess.iterate is not None and not static:  # a previous solve's primal-dual point (ocp.mpc)
                 duals = {"lam_x0": guess.iterate["lam_x"], "lam_g0": guess.iterate["lam_g"]}
-            ipopt = {**WARM_START, **self.ipopt} if duals is not None else self.ipopt
-            solver = nlp.solver(_solver_options(self.verbose, ipopt), f"{task.name}_{name}")
             numbers = self._numbers(nlp, task, values, boundary)
             p, lbx, ubx, lbg, ubg = (numbers[k] for k in ("p", "lbx", "ubx", "lbg", "ubg"))
             if guess.iterate is not None and not static:
@@ -372,14 +415,12 @@ class Problem:
                 nlp.progress.start(f"{task.name}: {name.replace('_', '-')} phase on {task.N} intervals", lbx, ubx,
                                    lbg, ubg)
             t1 = time.perf_counter()
-            sol = _run(solver, x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **(duals or {}))
+            sol, stats = self._run_solver(nlp, f"{task.name}_{name}", duals, x0=x0, p=p, lbx=lbx, ubx=ubx,
+                                          lbg=lbg, ubg=ubg)
             wall_time = time.perf_counter() - t1
-            stats = solver.stats()
             if nlp.progress is not None:
                 nlp.progress.finish(stats["return_status"], int(stats["iter_count"]))
-            x, previous = np.array(sol["x"]).ravel(), nlp
-            if stats["return_status"] == "Invalid_Option":
-                raise ValueError(f"Ipopt rejected an option of {self.ipopt} (see its message above)")
+            x, previous = sol["x"], nlp
             if warm_start and len(kinds) == 2 and self.scheme_of(True) is self.scheme:
                 duals = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
             phases.append(Phase(
@@ -389,7 +430,7 @@ class Problem:
             ))
             if not phases[-1].success:
                 break  # a failed stage is reported, never used to warm-start the next
-        g = np.array(sol["g"]).ravel()
+        g = sol["g"]
         result = _result(self.model, task, nlp, x, p[:nlp.form.spec.size], g, lbx, ubx, phases, options)
         if nlp.block.budget_rows:  # the budgets' totals, and whether they hold
             rows, notes = budgeting.report(values.budgets, g)
@@ -398,8 +439,35 @@ class Problem:
             result.validation["ok"] = result.validation["ok"] and not notes
         result.phases[0].build_time += time.perf_counter() - t_start - sum(
             ph.wall_time + ph.build_time for ph in phases)  # the readout, counted once
-        result.iterate = {"x": x, "lam_x": np.array(sol["lam_x"]).ravel(), "lam_g": np.array(sol["lam_g"]).ravel()}
+        result.iterate = {"x": x, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]}
         return result
+
+    def _run_solver(self, nlp: NLP, name: str, duals: dict | None, **arguments) -> tuple[dict, dict]:
+        """One phase's solve by the Problem's solver: its solution in the block NLP's variables and
+        rows ({"x", "lam_x", "lam_g", "g"} as arrays) and its statistics, with "return_status" in
+        Ipopt's words for either solver."""
+        if self.solver == "ipopt":
+            ipopt = {**WARM_START, **self.ipopt} if duals is not None else self.ipopt
+            solver = nlp.solver(_solver_options(self.verbose, ipopt), name)
+            sol = _run(solver, **arguments, **(duals or {}))
+            stats = solver.stats()
+            if stats["return_status"] == "Invalid_Option":
+                raise ValueError(f"Ipopt rejected an option of {self.ipopt} (see its message above)")
+            return {k: np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g", "g")}, stats
+        from ocp.fatrop import FATROP_DEFAULTS, status  # FATROP takes no initial multipliers: ``duals`` go unused
+
+        form, settings = nlp.stagewise(), {**FATROP_DEFAULTS, **self.fatrop}
+        solver = nlp.fatrop(self.fatrop, name, self.verbose)
+        form.guard.arm(settings.get("max_wall_time"))
+        sol = _run(solver, stop=form.guard.interrupt, x0=form.variables(arguments["x0"]), p=arguments["p"],
+                   **form.bounds(*(arguments[k] for k in ("lbx", "ubx", "lbg", "ubg"))))
+        stats = dict(solver.stats())
+        stats["return_status"] = "Maximum_WallTime_Exceeded" if form.guard.stopped else status(
+            int(stats["return_status"]), int(stats["iter_count"]), int(settings["max_iter"]))
+        stats["success"] = stats["success"] and not form.guard.stopped
+        y, lam_y = np.array(sol["x"]).ravel(), np.array(sol["lam_x"]).ravel()
+        return {"x": y[form.y_of_x], "lam_x": lam_y[form.y_of_x], "lam_g": form.block_rows(sol["lam_g"]),
+                "g": form.block_rows(sol["g"])}, stats
 
     def _guess(self, nlp: NLP, task: Task, p: np.ndarray, known: dict | None) -> np.ndarray:
         lay, scheme = nlp.layout, nlp.scheme
@@ -437,13 +505,16 @@ def _checked(value, kind):
     return value
 
 
-def _run(solver, **arguments):
-    """Call Ipopt; a Ctrl-C stops it and is raised again (casadi would report it as a failure)."""
+def _run(solver, stop=None, **arguments):
+    """Call the solver; a Ctrl-C stops it and is raised again (casadi would report it as a failure).
+    ``stop`` is called first, for a solver that never returns to Python by itself (FATROP's guard)."""
     interrupted = []
     main = threading.current_thread() is threading.main_thread()
     if main:
         def on_interrupt(signum, frame):
             interrupted.append(signum)
+            if stop is not None:
+                stop()
             raise KeyboardInterrupt
 
         previous = signal.signal(signal.SIGINT, on_interrupt)
@@ -451,13 +522,13 @@ def _run(solver, **arguments):
         sol = solver(**arguments)
     except (KeyboardInterrupt, RuntimeError):
         if interrupted:
-            raise KeyboardInterrupt("Ipopt was interrupted") from None
+            raise KeyboardInterrupt("the solver was interrupted") from None
         raise
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
     if interrupted:
-        raise KeyboardInterrupt("Ipopt was interrupted")
+        raise KeyboardInterrupt("the solver was interrupted")
     return sol
 
 

@@ -20,15 +20,15 @@ SERIES = "series:"  # prefix of a measured series in result.npz and in grids
 
 @dataclass
 class Phase:
-    """One Ipopt run: pseudo-static or dynamic."""
+    """One solver run (Ipopt or FATROP): pseudo-static or dynamic."""
 
     name: str
     status: str
     success: bool
     iterations: int
-    wall_time: float  # s, wall time of the Ipopt call
-    build_time: float  # s, outside the Ipopt call: building (when not cached), packing, reading out
-    timings: dict = field(default_factory=dict)  # casadi's t_wall_* (s) and n_call_* statistics of the Ipopt call
+    wall_time: float  # s, wall time of the solver call
+    build_time: float  # s, outside the solver call: building (when not cached), packing, reading out
+    timings: dict = field(default_factory=dict)  # casadi's t_wall_* (s) and n_call_* statistics of the solver call
 
 
 @lru_cache(maxsize=1)
@@ -71,7 +71,7 @@ class Result:
 
     ``grids`` names the time grid of each array (``times(name)`` gives its times and
     ``sample(t)`` the values at any time, by the transcription's own interpolation);
-    ``costs`` holds each cost term by name (L_u, L_qd, L_qdd, L_yH); ``phases`` each Ipopt run;
+    ``costs`` holds each cost term by name (L_u, L_qd, L_qdd, L_yH); ``phases`` each solver run;
     ``definition`` the whole task, ``model`` the robot (its URDF text, to redraw it anywhere),
     ``options`` the formulation and solver options, ``versions`` the packages.
     """
@@ -102,7 +102,7 @@ class Result:
 
     @property
     def success(self) -> bool:
-        """True when every Ipopt phase converged and the validation passed."""
+        """True when every phase converged and the validation passed."""
         return bool(self.phases) and all(p.success for p in self.phases) and bool(self.validation.get("ok", False))
 
     @property
@@ -111,7 +111,7 @@ class Result:
 
     @property
     def failure(self) -> str:
-        """Why the Result is not a success ("" when it is): Ipopt's status, or the validation's notes."""
+        """Why the Result is not a success ("" when it is): the solver's status, or the validation's notes."""
         if self.success:
             return ""
         if not self.phases or not all(p.success for p in self.phases):

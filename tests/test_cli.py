@@ -428,6 +428,7 @@ def test_choices_and_defaults_are_their_registries():
     from ocp.cli import parser
     from ocp.contacts import FORMULATIONS
     from ocp.formulation import INACTIVE_POLICIES
+    from ocp.problem import SOLVERS
     from ocp.strategies import one_call
     from ocp.transcriptions import TRANSCRIPTIONS
 
@@ -438,11 +439,12 @@ def test_choices_and_defaults_are_their_registries():
     assert tuple(options["solve"]["transcription"].choices) == tuple(TRANSCRIPTIONS)
     assert tuple(options["solve"]["contacts"].choices) == tuple(FORMULATIONS)
     assert tuple(options["solve"]["inactive"].choices) == INACTIVE_POLICIES
+    assert tuple(options["solve"]["solver"].choices) == SOLVERS
     assert tuple(options["mpc"]["mode"].choices) == mpc.MODES
     assert tuple(options["mpc"]["hessian"].choices) == mpc.HESSIANS
     solve = parser().parse_args(["solve", "t", "--out", "d"])
     signature = {k: p.default for k, p in inspect.signature(one_call.solve).parameters.items()}
-    for name in ("backend", "contacts", "inactive", "transcription", "max_intervals", "coarse"):
+    for name in ("backend", "contacts", "inactive", "transcription", "max_intervals", "coarse", "solver"):
         assert getattr(solve, name) == signature[name], name
     closed = parser().parse_args(["mpc", "t", "--out", "d"])
     signature = {k: p.default for k, p in inspect.signature(mpc.closed_loop).parameters.items()}

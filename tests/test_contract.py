@@ -1,7 +1,8 @@
 """One contract every registered transcription and contact formulation meets.
 
 Each pair: its assembled derivatives equal casadi's automatic ones, it swings up the double
-pendulum and solves a humanoid task at small N, ``sample(t)`` returns the nodes at the nodes, and
+pendulum (with Ipopt, and with FATROP to Ipopt's optimum where the scheme has a stage-wise form)
+and solves a humanoid task at small N, ``sample(t)`` returns the nodes at the nodes, and
 its Result survives a save and load.
 """
 
@@ -90,6 +91,28 @@ def test_double_pendulum_swings_up(pendulum, transcription, contacts):
     assert result.success, result.summary()
     tip = result.points[:, 1, 1]
     assert tip[0] == pytest.approx(-0.3) and tip[-1] == pytest.approx(0.3)
+
+
+#: Schemes whose NLP has no stage-wise form for FATROP (a node reads its interval's torque).
+NOT_STAGEWISE = {"hermite_simpson"}
+
+
+@pytest.mark.solve
+@pytest.mark.parametrize("transcription, contacts", PAIRS)
+def test_fatrop_swings_up_the_double_pendulum_to_ipopts_optimum(pendulum, transcription, contacts):
+    from ocp.fatrop import NoStagewiseForm
+
+    model, task = pendulum
+    problems = {solver: Problem(task, model=model, transcription=SCHEMES[transcription], contacts=contacts,
+                                solver=solver) for solver in ("ipopt", "fatrop")}
+    if transcription in NOT_STAGEWISE:
+        with pytest.raises(NoStagewiseForm, match=f"the {transcription} transcription has no stage-wise form"):
+            problems["fatrop"].solve(pseudo_static=False)
+        return
+    ipopt, fatrop = (problems[s].solve(pseudo_static=False) for s in ("ipopt", "fatrop"))
+    assert fatrop.success, fatrop.summary()
+    assert sum(fatrop.costs.values()) == pytest.approx(sum(ipopt.costs.values()), rel=1e-8)
+    np.testing.assert_allclose(fatrop.q, ipopt.q, atol=1e-5)
 
 
 @pytest.mark.solve

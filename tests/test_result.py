@@ -164,4 +164,4 @@ def test_ctrl_c_stops_ipopt_and_is_raised_again():
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, (out, err)
-    assert "interrupted: Ipopt was interrupted" in out
+    assert "interrupted: the solver was interrupted" in out

@@ -9,6 +9,7 @@ from ocp.cli.common import (DID_NOT_CONVERGE, TASK_HELP, _coarse, _folder, _posi
                             defaults_of, pseudo_static_default, with_foot_margin)
 from ocp.contacts import FORMULATIONS
 from ocp.formulation import INACTIVE_POLICIES
+from ocp.problem import SOLVERS
 from ocp.storage import staged
 from ocp.tasks import Task
 from ocp.transcriptions import TRANSCRIPTIONS, MultipleShooting
@@ -53,6 +54,9 @@ def add_parser(sub) -> None:
     solve.add_argument("--substeps", type=_positive_int, default=None,
                        help="multiple_shooting: integrator steps per interval (default: steps of at most "
                             + ", ".join(f"{1000 * step:g} ms for {name}" for name, step in MAX_STEP.items()) + ")")
+    solve.add_argument("--solver", choices=SOLVERS, default=defaults["solver"],
+                       help="the NLP solver: ipopt (MUMPS on the whole KKT matrix) or fatrop (a Riccati recursion "
+                            f"over the stages; a scheme of interval and node stages) (default {defaults['solver']})")
     solve.add_argument("--refine", type=_positive_float, default=None, metavar="TOL",
                        help="refine the grid until every interval re-integrates within TOL rad")
     solve.add_argument("--max-intervals", type=_positive_int, default=defaults["max_intervals"],
@@ -101,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
             pseudo_static=pseudo_static, N=args.N, T=args.T, verbose=verbose,
             warm_start=args.warm_start, compiled=not args.no_compile, transcription=scheme,
             refine=args.refine, max_intervals=args.max_intervals, fidelity=args.fidelity, coarse=args.coarse,
+            solver=args.solver,
         )
         catalog.remember(result, args.task)  # `getup check` and `plot` rebuild a task file's robot from it
         with _writing(stage):

@@ -25,6 +25,8 @@ def solve(
     model: robot.Model | None = None,
     verbose: bool = False,
     ipopt: dict | None = None,
+    solver: str = "ipopt",
+    fatrop: dict | None = None,
     compiled: bool = True,
     parallel: int = 1,
     warm_start: bool = False,
@@ -63,7 +65,7 @@ def solve(
     if task_changes:
         task = task.with_options(**task_changes)
     problem = Problem(task, model, transcription=transcription, contacts=contacts, inactive=inactive,
-                      compiled=compiled, parallel=parallel, ipopt=ipopt, verbose=verbose)
+                      compiled=compiled, parallel=parallel, ipopt=ipopt, verbose=verbose, solver=solver, fatrop=fatrop)
     values = Values(weights=weights, contact=contact, T=T)
     if coarse == "auto":
         coarse = None if refine is not None or warm_start else auto_intervals(problem)

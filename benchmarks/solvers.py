@@ -1,0 +1,137 @@
+"""Ipopt against FATROP (a Riccati-based interior point on the stage-wise form, ocp.fatrop).
+
+For each task at N = 100 (Pinocchio, augmented, minimal, midpoint):
+
+- the dynamic phase D from the pseudo-static solution (Ipopt's, the default path's start), solved
+  by both: status, iterations, median wall time of --repeats, ms per iteration, FATROP's search
+  direction's ms per iteration, the cost and its difference from Ipopt's;
+- the pseudo-static phase PS from the straight line, by FATROP: status and iterations.
+
+Each FATROP run is a fresh process stopped after --timeout s: FATROP has no time limit of its own,
+and a linear solve of its restoration phase may not return (measured: more than 15 minutes on
+prone_to_standing), which no guard inside the process can end.
+
+    python benchmarks/solvers.py [--repeats 3] [--timeout 120] [--out BENCHMARKS.md]
+    python benchmarks/solvers.py --one TASK --solver ipopt|fatrop --phase d|ps [--repeats 3]   # JSON
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from datetime import date
+from pathlib import Path
+
+sys.path.insert(0, os.path.dirname(__file__))
+
+from sections import BENCHMARKS, machine, write_section  # noqa: E402
+
+TASKS = ("supine_to_standing", "prone_to_standing", "standing_to_supine", "standing_to_prone")
+
+
+def one(task_name: str, solver: str, phase: str, repeats: int) -> dict:
+    """Solve one phase ``repeats`` times in this process; D starts from Ipopt's PS solution."""
+    import numpy as np
+
+    import robot
+    from ocp.humanoid import humanoid_task
+    from ocp.inputs import Guess
+    from ocp.problem import Problem, _solver_options
+
+    model, task = robot.humanoid("pinocchio"), humanoid_task(task_name)
+    guess = None
+    if phase == "d":  # the pseudo-static phase's solution, as the default path solves it
+        ps = Problem(task, model)
+        nlp = ps.nlp(True)
+        sol = nlp.solver(_solver_options(False, {}), "ps")(x0=ps.initial_point(pseudo_static=True),
+                                                          **ps.numbers(pseudo_static=True))
+        guess = Guess(blocks=nlp.layout.unpack(np.array(sol["x"]).ravel()))
+    problem = Problem(task, model, solver=solver)
+    runs = []
+    for _ in range(repeats):
+        result = problem.solve(guess=guess, pseudo_static=phase == "ps")
+        runs.append(result)
+    ph = runs[-1].phases[0]
+    record = {"task": task_name, "solver": solver, "phase": phase, "status": ph.status, "success": ph.success,
+              "iterations": ph.iterations, "wall": statistics.median(r.phases[0].wall_time for r in runs),
+              "cost": sum(runs[-1].costs.values()), "valid": runs[-1].validation["ok"]}
+    if solver == "fatrop":
+        stats = problem.nlp(phase == "ps").solvers
+        fatrop = next(v for k, v in stats.items() if k != "stagewise").stats()["fatrop"]
+        record["search"] = fatrop["compute_sd_time"]
+    return record
+
+
+def process(task_name: str, solver: str, phase: str, repeats: int, timeout: float) -> dict:
+    cmd = [sys.executable, __file__, "--one", task_name, "--solver", solver, "--phase", phase,
+           "--repeats", str(repeats)]
+    t0 = time.perf_counter()
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"task": task_name, "solver": solver, "phase": phase, "status": f"no return in {timeout:g} s",
+                "success": False, "iterations": None, "wall": time.perf_counter() - t0, "cost": None}
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def table(rows: list[dict], repeats: int, timeout: float) -> str:
+    def number(value, fmt):
+        return "–" if value is None else format(value, fmt)
+
+    lines = [f"Measured {date.today()} on {machine()}; `python benchmarks/solvers.py --repeats {repeats} "
+             f"--timeout {timeout:g}`. N = 100, Pinocchio, augmented, minimal, midpoint rule; wall times are "
+             f"medians of {repeats} solves in one process (a FATROP run that did not return is stopped).",
+             "",
+             "The dynamic phase from the pseudo-static solution:",
+             "",
+             "| task | Ipopt | it | s | ms/it | FATROP | it | s | ms/it | search ms/it | cost Ipopt | FATROP − Ipopt |",
+             "|---|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
+    by = {(r["task"], r["solver"], r["phase"]): r for r in rows}
+    for task in TASKS:
+        i, f = by[(task, "ipopt", "d")], by[(task, "fatrop", "d")]
+        per = lambda r: 1000 * r["wall"] / r["iterations"] if r["iterations"] else None  # noqa: E731
+        diff = None if f["cost"] is None or i["cost"] is None else f["cost"] - i["cost"]
+        search = 1000 * f["search"] / f["iterations"] if f.get("search") is not None and f["iterations"] else None
+        lines.append(f"| {task} | {i['status']} | {i['iterations']} | {i['wall']:.2f} | {number(per(i), '.1f')} | "
+                     f"{f['status']} | {number(f['iterations'], 'd')} | {f['wall']:.2f} | {number(per(f), '.1f')} | "
+                     f"{number(search, '.1f')} | {number(i['cost'], '.3f')} | {number(diff, '.2e')} |")
+    lines += ["", "The pseudo-static phase from the straight line:", "",
+              "| task | Ipopt | it | s | FATROP | it | s |", "|---|---|---:|---:|---|---:|---:|"]
+    for task in TASKS:
+        i, f = by[(task, "ipopt", "ps")], by[(task, "fatrop", "ps")]
+        lines.append(f"| {task} | {i['status']} | {i['iterations']} | {i['wall']:.2f} | {f['status']} | "
+                     f"{number(f['iterations'], 'd')} | {f['wall']:.2f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--timeout", type=float, default=120.0, help="s a FATROP process may run")
+    parser.add_argument("--out", type=Path, default=BENCHMARKS)
+    parser.add_argument("--one", metavar="TASK")
+    parser.add_argument("--solver", choices=("ipopt", "fatrop"))
+    parser.add_argument("--phase", choices=("d", "ps"))
+    args = parser.parse_args()
+    if args.one:
+        print(json.dumps(one(args.one, args.solver, args.phase, args.repeats)))
+        return
+    rows = []
+    for task in TASKS:
+        for phase in ("d", "ps"):
+            for solver in ("ipopt", "fatrop"):
+                rows.append(process(task, solver, phase, args.repeats, args.timeout))
+                r = rows[-1]
+                print(f"{task} {phase} {solver}: {r['status']}, {r['iterations']} it, {r['wall']:.2f} s", flush=True)
+    text = table(rows, args.repeats, args.timeout)
+    print(text)
+    print(f"wrote the section 'solvers' of {write_section('solvers', text, args.out)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -12,7 +12,7 @@ and a linear solve of its restoration phase may not return (measured: more than 
 prone_to_standing), which no guard inside the process can end.
 
     python benchmarks/solvers.py [--repeats 3] [--timeout 120] [--out BENCHMARKS.md]
-    python benchmarks/solvers.py --one TASK --solver ipopt|fatrop --phase d|ps [--repeats 3]   # JSON
+    python benchmarks/solvers.py --one TASK --solver ipopt|fatrop --phase d|ps [--repeats 3] [--verbose]   # JSON
 """
 
 from __future__ import annotations
@@ -34,8 +34,9 @@ from sections import BENCHMARKS, machine, write_section  # noqa: E402
 TASKS = ("supine_to_standing", "prone_to_standing", "standing_to_supine", "standing_to_prone")
 
 
-def one(task_name: str, solver: str, phase: str, repeats: int) -> dict:
-    """Solve one phase ``repeats`` times in this process; D starts from Ipopt's PS solution."""
+def one(task_name: str, solver: str, phase: str, repeats: int, verbose: bool = False) -> dict:
+    """Solve one phase ``repeats`` times in this process; D starts from Ipopt's PS solution;
+    ``verbose`` prints the solver's iterations."""
     import numpy as np
 
     import robot
@@ -51,7 +52,7 @@ def one(task_name: str, solver: str, phase: str, repeats: int) -> dict:
         sol = nlp.solver(_solver_options(False, {}), "ps")(x0=ps.initial_point(pseudo_static=True),
                                                           **ps.numbers(pseudo_static=True))
         guess = Guess(blocks=nlp.layout.unpack(np.array(sol["x"]).ravel()))
-    problem = Problem(task, model, solver=solver)
+    problem = Problem(task, model, solver=solver, verbose=verbose)
     runs = []
     for _ in range(repeats):
         result = problem.solve(guess=guess, pseudo_static=phase == "ps")
@@ -83,7 +84,8 @@ def table(rows: list[dict], repeats: int, timeout: float) -> str:
     def number(value, fmt):
         return "–" if value is None else format(value, fmt)
 
-    lines = [f"Measured {date.today()} on {machine()}; `python benchmarks/solvers.py --repeats {repeats} "
+    lines = ["## Ipopt against FATROP", "",
+             f"Measured {date.today()} on {machine()}; `python benchmarks/solvers.py --repeats {repeats} "
              f"--timeout {timeout:g}`. N = 100, Pinocchio, augmented, minimal, midpoint rule; wall times are "
              f"medians of {repeats} solves in one process (a FATROP run that did not return is stopped).",
              "",
@@ -117,9 +119,10 @@ def main() -> None:
     parser.add_argument("--one", metavar="TASK")
     parser.add_argument("--solver", choices=("ipopt", "fatrop"))
     parser.add_argument("--phase", choices=("d", "ps"))
+    parser.add_argument("--verbose", action="store_true", help="with --one: print the solver's iterations")
     args = parser.parse_args()
     if args.one:
-        print(json.dumps(one(args.one, args.solver, args.phase, args.repeats)))
+        print(json.dumps(one(args.one, args.solver, args.phase, args.repeats, args.verbose)))
         return
     rows = []
     for task in TASKS:

@@ -173,7 +173,8 @@ class Result:
                           for t in terms if t.report)  # what each constraint term reports, e.g. "foot margin"
         text = (
             f"{self.task} [{self.backend}, {self.options.get('contacts')}, {self.options.get('inactive')}, "
-            f"{'PS+D' if self.options.get('pseudo_static') else 'D'}]: "
+            f"{'PS+D' if self.options.get('pseudo_static') else 'D'}"
+            f"{', ' + self.options['solver'] if self.options.get('solver', 'ipopt') != 'ipopt' else ''}]: "
             f"{'success' if self.success else 'FAILED'}; {phases}; cost {total:.4g} ({shares}); "
             f"defect {_num(v.get('max_defect'), nan):.1e}, {reports}"
             f"penetration {1000 * _num(v.get('max_penetration'), nan):.1f} mm "

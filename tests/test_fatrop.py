@@ -120,6 +120,7 @@ def test_getup_solve_with_fatrop_writes_its_result(tmp_path):
                              "--solver", "fatrop", "--quiet", "--no-figures", "--out", str(out)],
                             capture_output=True, text=True, timeout=600)
     assert solved.returncode == 0, solved.stderr
+    assert solved.stdout.startswith("acrobot_swing_up [pinocchio, augmented, minimal, D, fatrop]: success")
     result = Result.load(out)
     # FATROP finds a cheaper swing-up than Ipopt's (43.4 against 48.9), valid and re-integrated.
     assert result.success and result.options["solver"] == "fatrop" and result.phases[0].status == "Solve_Succeeded"

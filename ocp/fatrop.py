@@ -219,11 +219,12 @@ class StagewiseNLP:
         stage_rows[self.block.row_order] = np.asarray(values, dtype=float).ravel()
         return stage_rows[:self.n_rows]
 
-    def solver(self, name: str, options: dict | None = None, verbose: bool = False,
-               convexify: dict | None = None) -> ca.Function:
+    def solver(self, name: str, options: dict | None = None, verbose: bool = False) -> ca.Function:
         """FATROP on this form, with our assembled derivatives in the Functions it looks up:
         the gradient, the Jacobian with g, and the full (not triangular) Lagrangian Hessian with
-        the Lagrangian's gradient."""
+        the Lagrangian's gradient. (casadi's ``convexify_strategy`` is not offered: with FATROP it
+        changes the Hessian's pattern but not the values handed over, and the solve stopped after
+        two iterations.)"""
         b = self.block
         functions = b.options
         x, p = b.problem["x"], b.problem["p"]
@@ -246,4 +247,4 @@ class StagewiseNLP:
         settings.pop("max_wall_time", None)  # ours (the guard's), not FATROP's
         return ca.nlpsol(name, "fatrop", problem, {
             "structure_detection": "manual", **self.dims, "cache": cache, "fatrop": settings,
-            "print_time": False, "error_on_fail": False, **(convexify or {})})
+            "print_time": False, "error_on_fail": False})

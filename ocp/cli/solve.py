@@ -56,7 +56,8 @@ def add_parser(sub) -> None:
                             + ", ".join(f"{1000 * step:g} ms for {name}" for name, step in MAX_STEP.items()) + ")")
     solve.add_argument("--solver", choices=SOLVERS, default=defaults["solver"],
                        help="the NLP solver: ipopt (MUMPS on the whole KKT matrix) or fatrop (a Riccati recursion "
-                            f"over the stages; a scheme of interval and node stages) (default {defaults['solver']})")
+                            "over the stages, for midpoint, multibody and multiple_shooting; converges on fewer "
+                            f"tasks, see the README) (default {defaults['solver']})")
     solve.add_argument("--refine", type=_positive_float, default=None, metavar="TOL",
                        help="refine the grid until every interval re-integrates within TOL rad")
     solve.add_argument("--max-intervals", type=_positive_int, default=defaults["max_intervals"],

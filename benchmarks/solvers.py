@@ -65,6 +65,7 @@ def one(task_name: str, solver: str, phase: str, repeats: int, verbose: bool = F
         stats = problem.nlp(phase == "ps").solvers
         fatrop = next(v for k, v in stats.items() if k != "stagewise").stats()["fatrop"]
         record["search"] = fatrop["compute_sd_time"]
+        record["flag"] = fatrop["return_flag"]
     return record
 
 

@@ -37,14 +37,16 @@ from ocp.assembly import BlockNLP, Stage
 FATROP_DEFAULTS = {"tol": 1e-8, "max_iter": 3000}
 
 
-def status(code: int, iterations: int, max_iter: int) -> str:
-    """FATROP's return code in Ipopt's words: 0 converged; 1 is the iteration limit, or a line search
-    and restoration phase that found no acceptable point."""
-    if code == 0:
-        return "Solve_Succeeded"
-    if code == 1:
-        return "Maximum_Iterations_Exceeded" if iterations >= max_iter else "Restoration_Failed"
-    return f"FATROP_error_{code}"
+#: FATROP's return flags (its IpSolverReturnFlag, in order) in Ipopt's words.
+RETURN_FLAGS = ("Solve_Succeeded", "Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small",
+                "Solved_To_Acceptable_Level", "Infeasible_Problem_Detected", "Feasible_Point_Found",
+                "Diverging_Iterates", "Error_In_Step_Computation", "Invalid_Option", "Internal_Error")
+
+
+def status(flag: int) -> str:
+    """FATROP's return flag in Ipopt's words (4, its "local infeasibility", is what a restoration
+    phase that ends at an infeasible point reports)."""
+    return RETURN_FLAGS[flag] if 0 <= flag < len(RETURN_FLAGS) else f"FATROP_unknown_{flag}"
 
 
 class Guard(ca.Callback):

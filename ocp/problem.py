@@ -463,8 +463,9 @@ class Problem:
                    **form.bounds(*(arguments[k] for k in ("lbx", "ubx", "lbg", "ubg"))))
         stats = dict(solver.stats())
         stats["return_status"] = "Maximum_WallTime_Exceeded" if form.guard.stopped else status(
-            int(stats["return_status"]), int(stats["iter_count"]), int(settings["max_iter"]))
-        stats["success"] = stats["success"] and not form.guard.stopped
+            int(stats["fatrop"]["return_flag"]))
+        # as casadi's Ipopt: an acceptable point is a success too
+        stats["success"] = stats["return_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
         y, lam_y = np.array(sol["x"]).ravel(), np.array(sol["lam_x"]).ravel()
         return {"x": y[form.y_of_x], "lam_x": lam_y[form.y_of_x], "lam_g": form.block_rows(sol["lam_g"]),
                 "g": form.block_rows(sol["g"])}, stats

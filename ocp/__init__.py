@@ -1,4 +1,4 @@
-"""Direct transcription of contact-rich tasks into parametric NLPs, solved with Ipopt.
+"""Direct transcription of contact-rich tasks into parametric NLPs, solved with Ipopt (or FATROP).
 
 >>> import ocp, robot
 >>> task = ocp.humanoid_task("supine_to_standing")                     # doctest: +SKIP
@@ -8,8 +8,9 @@
 The core, which imports no application: ``ocp.tasks`` and ``ocp.terms`` (tasks as data made of
 named terms), ``ocp.transcriptions`` (the schemes), ``ocp.contacts`` (the contact formulations),
 ``ocp.formulation`` (what they share), ``ocp.assembly`` (the block-structured NLP),
-``ocp.codegen``, ``ocp.budget``, ``ocp.inputs`` (what a solve takes), ``ocp.problem`` (the
-parametric :class:`Problem`) and ``ocp.result`` (the :class:`Result`).
+``ocp.fatrop`` (its stage-wise form, for FATROP), ``ocp.codegen``, ``ocp.budget``, ``ocp.inputs``
+(what a solve takes), ``ocp.problem`` (the parametric :class:`Problem`) and ``ocp.result`` (the
+:class:`Result`).
 
 The applications, each a subpackage built on the core: ``ocp.strategies`` (solving several
 times: coarse start, mesh refinement, the one-call ``solve``), ``ocp.fidelity`` (the fidelity

@@ -454,11 +454,11 @@ class Problem:
             if stats["return_status"] == "Invalid_Option":
                 raise ValueError(f"Ipopt rejected an option of {self.ipopt} (see its message above)")
             return {k: np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g", "g")}, stats
-        from ocp.fatrop import FATROP_DEFAULTS, status  # FATROP takes no initial multipliers: ``duals`` go unused
+        from ocp.fatrop import status  # FATROP takes no initial multipliers: ``duals`` go unused
 
-        form, settings = nlp.stagewise(), {**FATROP_DEFAULTS, **self.fatrop}
+        form = nlp.stagewise()
         solver = nlp.fatrop(self.fatrop, name, self.verbose)
-        form.guard.arm(settings.get("max_wall_time"))
+        form.guard.arm(self.fatrop.get("max_wall_time"))
         sol = _run(solver, stop=form.guard.interrupt, x0=form.variables(arguments["x0"]), p=arguments["p"],
                    **form.bounds(*(arguments[k] for k in ("lbx", "ubx", "lbg", "ubg"))))
         stats = dict(solver.stats())

@@ -104,7 +104,13 @@ class FootLoad:
 
     @property
     def feasible(self) -> bool:
-        return bool(self.fn > 0 and np.all(self.margins >= 0))
+        return bool(_holds(self.fn, self.margins))
+
+
+def _holds(fn, margins) -> np.ndarray:
+    """Whether the feet hold: a positive normal force and every margin >= 0 (each column of
+    ``margins`` (5, n) for each of n loads)."""
+    return (np.asarray(fn) > 0) & np.all(np.asarray(margins) >= 0, axis=0)
 
 
 def static_torques(model: Model, q, contacts: tuple[str, ...], contact: ContactModel):
@@ -203,8 +209,7 @@ def nearest_feasible(
     batch[0] += shifts
     u1, ft, fn = np.array(load.map(shifts.size)(batch))
     # Every shift's margins in one call (FootLoad.feasible on each: 5265 calls took 1.5 s).
-    margins = np.array(foot.margins(*(ca.DM(v).T for v in (u1, ft, fn))))
-    ok = (fn > 0) & np.all(margins >= 0, axis=0)
+    ok = _holds(fn, np.array(foot.margins(*(ca.DM(v).T for v in (u1, ft, fn)))))
     ok &= (batch[0] >= model.q_lower[0]) & (batch[0] <= model.q_upper[0])
     if not ok.any():
         raise ValueError(

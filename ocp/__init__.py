@@ -15,8 +15,9 @@ named terms), ``ocp.transcriptions`` (the schemes), ``ocp.contacts`` (the contac
 The applications, each a subpackage built on the core: ``ocp.strategies`` (solving several
 times: coarse start, mesh refinement, the one-call ``solve``), ``ocp.fidelity`` (the fidelity
 check and the simulator), ``ocp.mpc`` (the closed loop), ``ocp.explore`` (sweeps, Pareto fronts,
-multistart), ``ocp.humanoid`` (the thesis's robot and studies) and ``ocp.cli``. They load when
-first used: ``import ocp`` loads the core only.
+multistart), ``ocp.planner`` (the roadmap planner between two postures), ``ocp.humanoid`` (the
+thesis's robot and studies) and ``ocp.cli``. They load when first used: ``import ocp`` loads the
+core only.
 """
 
 import importlib
@@ -28,8 +29,9 @@ from ocp.tasks import Task
 from ocp.terms import Acceleration, PointHeight, Torque, Velocity
 
 #: Names of the applications offered here, loaded on first use (PEP 562).
-_APPLICATIONS = {"solve": "ocp.strategies", "sweep": "ocp.explore", "TASK_NAMES": "ocp.humanoid",
-                 "FootConstraint": "ocp.humanoid", "Weights": "ocp.humanoid", "humanoid_task": "ocp.humanoid"}
+_APPLICATIONS = {"solve": "ocp.strategies", "sweep": "ocp.explore", "plan": "ocp.planner",
+                 "TASK_NAMES": "ocp.humanoid", "FootConstraint": "ocp.humanoid", "Weights": "ocp.humanoid",
+                 "humanoid_task": "ocp.humanoid"}
 
 
 def __getattr__(name: str):
@@ -39,4 +41,4 @@ def __getattr__(name: str):
 
 
 __all__ = ["TASK_NAMES", "Acceleration", "Boundary", "FootConstraint", "Guess", "PointHeight", "Problem", "Result",
-           "Task", "Torque", "Values", "Velocity", "Weights", "humanoid_task", "solve", "sweep"]
+           "Task", "Torque", "Values", "Velocity", "Weights", "humanoid_task", "plan", "solve", "sweep"]

@@ -97,6 +97,13 @@ def input_bounds(model: Model, task: Task) -> dict[str, tuple[np.ndarray, np.nda
     return {"u": (-u_max, u_max), "v": (-v_max, v_max)}
 
 
+def pseudo_static_default(task: Task, model: Model) -> bool:
+    """PS+D unless a joint of ``task`` on ``model`` has no motor: without inertia such a joint
+    holds only where gravity and the contacts balance it, so the pseudo-static phase of the
+    acrobot's swing-up is infeasible (measured: Infeasible_Problem_Detected after 157 iterations)."""
+    return bool(np.all(input_bounds(model, task)["u"][1] > 0))
+
+
 def limit_bounds(layout, lbx: np.ndarray, ubx: np.ndarray, model: Model, task: Task) -> tuple[np.ndarray, np.ndarray]:
     """The scheme's variable bounds narrowed by :func:`input_bounds` on the blocks ``u`` and ``v``
     (every row: whatever grid the scheme puts them on); the scheme's own (v = 0 at the ends) stay."""

@@ -1,4 +1,5 @@
-"""Standing, supine and prone postures, and the search for the nearest feasible one (Section 4.1.1).
+"""Standing, supine and prone (Section 4.1.1), four postures of ours, and the search for the nearest
+feasible posture.
 
 The thesis's Figure 4.1 is not in its text, so the postures are built from what it says:
 
@@ -11,8 +12,26 @@ The thesis's Figure 4.1 is not in its text, so the postures are built from what 
 - prone: face down, shank flat with the knee on the ground, thigh and trunk in one straight
   line, upper arm vertical with the elbow on the ground and the forearm flat ahead of it.
 
-The humanoid faces -x (its toes, a01 long, point to -x), so supine lies behind the heel at +x
-and prone ahead of it at -x.
+The thesis has no others; these four are ours:
+
+- kneeling: shank flat with the knee on the ground, thigh and trunk vertical above it, arms
+  hanging. The knee carries nearly all the weight (the feet 20 N), so the feasible neighbour
+  presses it 9 mm into the ground: the smooth contact bears 400 N at zero gap and the body's
+  weight, 697 N, about 1 cm deep;
+- all_fours: shank flat with the knee on the ground, thigh vertical, arms vertical and straight
+  with the hands on the ground under the shoulders; the arms (0.637 m) are longer than the thigh
+  (0.422 m), so the trunk rises from the hip to the shoulders by their difference (24 degrees);
+- sitting: the legs of supine (shank at 60 degrees, knee up, hips on the ground behind the
+  feet), trunk vertical, arms reaching forward horizontally over the knees. Hanging arms would
+  put the hands 0.1 m below the ground; held forward they also bring the centre of mass towards
+  the feet, which then carry more of the weight and the hips less (560 N, 6 mm deep);
+- squat: on the feet alone, shank leaning 30 degrees forward, thigh horizontal (hips at knee
+  height, 0.41 m), trunk leaning 45 degrees forward and arms reaching forward horizontally, so
+  that the centre of mass lies over the sole, 0.09 m ahead of the ankle (with the trunk upright
+  it would lie 0.08 m behind it, past the heel).
+
+The humanoid faces -x (its toes, a01 long, point to -x), so supine and sitting lie behind the
+heel at +x and prone, kneeling and all_fours ahead of it at -x.
 
 With smooth contacts no nominal posture is exactly in equilibrium within the foot constraints of
 Section 3.6, so :func:`nearest_feasible` turns the whole body about the ankle (q_1) until the
@@ -32,13 +51,18 @@ from robot.foot import Foot
 from robot.model import Model, check_shape
 from robot.params import HumanoidParams
 
-POSTURES = ("standing", "supine", "prone")
+POSTURES = ("standing", "supine", "prone", "kneeling", "all_fours", "sitting", "squat")
 
-#: Points that touch the ground in each posture: the thesis's active contacts of its tasks.
-CONTACTS = {"standing": (), "supine": ("hip", "hand"), "prone": ("knee", "elbow", "hand")}
+#: Points that touch the ground in each posture: the thesis's active contacts of its tasks, and
+#: ours. The feet (at the ankle, the fixed base) are not among them.
+CONTACTS = {"standing": (), "supine": ("hip", "hand"), "prone": ("knee", "elbow", "hand"),
+            "kneeling": ("knee",), "all_fours": ("knee", "hand"), "sitting": ("hip",), "squat": ()}
 
 SUPINE_SHANK_ANGLE = math.radians(60.0)
 SUPINE_TRUNK_ANGLE = math.radians(60.0)
+SITTING_SHANK_ANGLE = math.radians(60.0)
+SQUAT_SHANK_ANGLE = math.radians(120.0)  # 30 degrees forward of vertical
+SQUAT_TRUNK_ANGLE = math.radians(135.0)  # 45 degrees forward of vertical
 
 
 def _relative(theta: list[float], params: HumanoidParams) -> np.ndarray:
@@ -53,8 +77,17 @@ def _relative(theta: list[float], params: HumanoidParams) -> np.ndarray:
     return np.clip(q, lower, upper)
 
 
+def _thigh_to_the_ground(name: str, t1: float, a: tuple[float, ...]) -> float:
+    """Absolute angle of a thigh that reaches down from the knee of a shank at ``t1`` (rad) to
+    put the hip on the ground, away from the feet."""
+    knee_height = a[0] * math.sin(t1)
+    if knee_height > a[1]:
+        raise ValueError(f"{name} posture: the thigh is too short to bring the hip to the ground")
+    return -math.asin(knee_height / a[1])
+
+
 def nominal(name: str, params: HumanoidParams | None = None) -> np.ndarray:
-    """Nominal joint angles (rad, shape (5,)) of ``standing``, ``supine`` or ``prone``."""
+    """Nominal joint angles (rad, shape (5,)) of one of :data:`POSTURES`."""
     p = params or HumanoidParams()
     a = p.a
     pi = math.pi
@@ -62,10 +95,7 @@ def nominal(name: str, params: HumanoidParams | None = None) -> np.ndarray:
         theta = [pi / 2, pi / 2, pi / 2, -pi / 2, -pi / 2]
     elif name == "supine":
         t1 = SUPINE_SHANK_ANGLE
-        knee_height = a[0] * math.sin(t1)
-        if knee_height > a[1]:
-            raise ValueError("supine posture: the thigh is too short to bring the hip to the ground")
-        t2 = -math.asin(knee_height / a[1])  # thigh down to the hip, away from the feet
+        t2 = _thigh_to_the_ground(name, t1, a)
         # Trunk reclined, leaning back on straight arms whose hands rest on the ground behind.
         t3 = SUPINE_TRUNK_ANGLE
         shoulder_height = a[2] * math.sin(t3)
@@ -78,6 +108,19 @@ def nominal(name: str, params: HumanoidParams | None = None) -> np.ndarray:
         # Body line rising from the knee so that a vertical upper arm puts the elbow on the ground.
         alpha = math.asin(a[3] / (a[1] + a[2]))
         theta = [pi, pi - alpha, pi - alpha, 1.5 * pi, pi]
+    elif name == "kneeling":
+        theta = [pi, pi / 2, pi / 2, -pi / 2, -pi / 2]
+    elif name == "all_fours":
+        # Straight vertical arms on the ground: the shoulders at arm's height, above the hip's.
+        rise = a[3] + a[4] - a[1]
+        if abs(rise) > a[2]:
+            raise ValueError("all_fours posture: the trunk is too short to span the arms' excess")
+        theta = [pi, pi / 2, pi - math.asin(rise / a[2]), -pi / 2, -pi / 2]
+    elif name == "sitting":
+        t1 = SITTING_SHANK_ANGLE
+        theta = [t1, _thigh_to_the_ground(name, t1, a), pi / 2, pi, pi]
+    elif name == "squat":
+        theta = [SQUAT_SHANK_ANGLE, 0.0, SQUAT_TRUNK_ANGLE, pi, pi]
     else:
         raise ValueError(f"unknown posture {name!r}; choose one of {', '.join(POSTURES)}")
     return _relative(theta, p)

@@ -14,7 +14,8 @@ import ocp
 
 ROOT = Path(ocp.__file__).parent
 #: The subpackages and modules built on the core (README, "Where things go").
-APPLICATIONS = ("ocp.strategies", "ocp.fidelity", "ocp.mpc", "ocp.explore", "ocp.humanoid", "ocp.engines", "ocp.cli", "ocp.catalog")
+APPLICATIONS = ("ocp.strategies", "ocp.fidelity", "ocp.mpc", "ocp.explore", "ocp.humanoid", "ocp.engines",
+                "ocp.planner", "ocp.cli", "ocp.catalog")
 
 
 def module_name(path: Path) -> str:

@@ -13,13 +13,13 @@ import argparse
 import os
 import sys
 
-from ocp.cli import check, execute, mpc, plot, report, show, solve, sweep, tasks
+from ocp.cli import check, execute, mpc, plan, plot, report, show, solve, sweep, tasks
 from ocp.cli.common import BAD_INPUT, CANNOT_WRITE, DID_NOT_CONVERGE, INTERRUPTED, _identity
 from ocp.storage import OutputError
 
 BROKEN_PIPE = 141  # what a shell reports for a program its pipe's reader closed (128 + SIGPIPE)
 #: The subcommands, in the order `getup --help` lists them; each module has add_parser(sub) and run(args).
-SUBCOMMANDS = (report, tasks, solve, plot, check, show, sweep, mpc, execute)
+SUBCOMMANDS = (report, tasks, solve, plot, check, show, sweep, mpc, execute, plan)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -11,8 +11,6 @@ import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from ocp.storage import OutputError
 
 DID_NOT_CONVERGE, BAD_INPUT, CANNOT_WRITE, INTERRUPTED = 1, 2, 3, 130
@@ -68,15 +66,6 @@ def _positive_float(text: str) -> float:
     if not math.isfinite(value) or value <= 0:
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value
-
-
-def pseudo_static_default(task, model) -> bool:
-    """PS+D unless a joint of ``task`` on ``model`` has no motor: without inertia such a joint
-    holds only where gravity and the contacts balance it, so the pseudo-static phase of the
-    acrobot's swing-up is infeasible (measured: Infeasible_Problem_Detected after 157 iterations)."""
-    from ocp.formulation import input_bounds
-
-    return bool(np.all(input_bounds(model, task)["u"][1] > 0))
 
 
 @contextlib.contextmanager

@@ -8,9 +8,10 @@ import sys
 
 from ocp import mpc
 from ocp.cli.common import (DID_NOT_CONVERGE, TASK_HELP, _folder, _positive_float, _positive_int, _writing,
-                            defaults_of, pseudo_static_default, with_foot_margin)
+                            defaults_of, with_foot_margin)
 from ocp.engines import ENGINES
 from ocp.engines.mujoco import FOOT_MARGIN
+from ocp.formulation import pseudo_static_default
 from ocp.storage import staged
 from robot import BACKENDS, DEFAULT_BACKEND, HumanoidParams
 

@@ -6,9 +6,9 @@ import argparse
 import sys
 
 from ocp.cli.common import (DID_NOT_CONVERGE, TASK_HELP, _coarse, _folder, _positive_float, _positive_int, _writing,
-                            defaults_of, pseudo_static_default, with_foot_margin)
+                            defaults_of, with_foot_margin)
 from ocp.contacts import FORMULATIONS
-from ocp.formulation import INACTIVE_POLICIES
+from ocp.formulation import INACTIVE_POLICIES, pseudo_static_default
 from ocp.problem import SOLVERS
 from ocp.storage import staged
 from ocp.tasks import Task

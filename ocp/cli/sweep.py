@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ocp.cli.common import DID_NOT_CONVERGE, TASK_HELP, _folder, _positive_int, pseudo_static_default
+from ocp.cli.common import DID_NOT_CONVERGE, TASK_HELP, _folder, _positive_int
+from ocp.formulation import pseudo_static_default
 
 
 def add_parser(sub) -> None:

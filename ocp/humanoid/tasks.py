@@ -145,6 +145,41 @@ def humanoid_task(name: str, params=None, model=None, contact: ContactModel | No
                 constraints=(FootConstraint(foot),), contact=contact)
 
 
+#: The humanoid's points that may touch the ground in a planned motion (its ankle is the base).
+GROUND_POINTS = ("knee", "hip", "shoulder", "elbow", "hand")
+#: The weights of a planned motion: supine -> standing's (Table 5.1).
+PLANNING_WEIGHTS = BENCHMARKS["supine_to_standing"][3]
+
+
+def posture(name: str, model=None, contact: ContactModel | None = None, foot: Foot | None = None) -> tuple:
+    """The named posture (:data:`robot.postures.POSTURES`) nearest to its nominal one that can be
+    held still on its own contacts, searched with ``contact`` and ``foot`` (the thesis's by
+    default) on ``model`` (the closed-form humanoid by default), rad."""
+    import robot
+    from robot import postures
+
+    if name not in postures.POSTURES:
+        raise ValueError(f"unknown posture {name!r}; choose one of {', '.join(postures.POSTURES)}")
+    model = model or robot.humanoid("closed_form")
+    q, _ = postures.nearest_feasible(model, postures.nominal(name, model.params), postures.CONTACTS[name],
+                                     ContactModel() if contact is None else contact, Foot() if foot is None else foot)
+    return tuple(float(x) for x in q)
+
+
+def planning_task(start, goal, model=None, weights: Weights = PLANNING_WEIGHTS, contact: ContactModel | None = None,
+                  foot: Foot | None = None) -> Task:
+    """A motion of the humanoid between two postures (names of :func:`posture`, or joint angles
+    in rad) with every point of :data:`GROUND_POINTS` allowed to touch the ground, its feet
+    (Section 3.6) and ``weights``: what ``getup plan`` solves."""
+    contact = ContactModel() if contact is None else contact
+    ends = [posture(e, model, contact, foot) if isinstance(e, str) else tuple(float(x) for x in e)
+            for e in (start, goal)]
+    names = [e if isinstance(e, str) else "posture" for e in (start, goal)]
+    return Task(name=f"{names[0]}_to_{names[1]}", start=ends[0], goal=ends[1], contacts=GROUND_POINTS,
+                costs=weights.terms(hand="hand"), constraints=(FootConstraint(Foot() if foot is None else foot),),
+                contact=contact)
+
+
 def foot_of(task: Task) -> Foot | None:
     """The feet of a task with a :class:`FootConstraint`, else None."""
     return next((t.foot for t in task.constraints if isinstance(t, FootConstraint)), None)

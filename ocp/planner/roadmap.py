@@ -204,7 +204,7 @@ class Roadmap:
         if bad.any():
             broken = self.statics.broken(q[np.argmax(bad)])
             raise ValueError(f"a roadmap posture must be statically feasible; one breaks {', '.join(broken)}")
-        out = []
+        out, before = [], len(self)
         for row in q:
             same = np.flatnonzero(np.all(np.abs(self.q - row) < 1e-9, axis=1)) if len(self) else []
             if len(same):
@@ -214,7 +214,9 @@ class Roadmap:
             self.labels.append(label)
             self.contacts.append(self.statics.touching(row))
             out.append(len(self) - 1)
-        self._features = features(self.model, self.q)
+        if len(self) > before:  # only the new postures' points are computed
+            added = features(self.model, self.q[before:])
+            self._features = added if before == 0 else np.vstack([self._features, added])
         return out
 
     def distance(self, i: int, j: int) -> float:

@@ -240,7 +240,8 @@ def _table(rows, roadmap: dict, build, args) -> str:
         f"Validated motions: planner {found} of {len(rows)}, straight line {line_ok}, multistart {multi_ok}. "
         f"The planner's motion is cheaper than the straight line's (by more than 0.1 %, or where the line "
         f"failed) on {len(better)} pairs; costlier on {len(worse)} ({', '.join(worse) or 'none'}): the "
-        f"straight line is its first candidate, so it never returns a costlier one where the line converges. "
+        f"straight line is its first candidate, with half the budget, so it is never costlier where the line "
+        f"converges in that time (the straight line's column has no limit). "
         f"Cheaper than multistart in the same time on {beats_multi}. Figure: "
         f"[docs/planner.png](docs/planner.png), each cost over the straight line's."
     )

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import inspect
 import itertools
+import math
 import signal
 import threading
 import time
@@ -109,15 +110,23 @@ class NLP:
             self.solvers[key] = self.stagewise().solver(name, options, verbose=verbose)
         return self.solvers[key]
 
-    def solver(self, options: dict, name: str) -> ca.Function:
+    def solver(self, options: dict, name: str, keep: bool = True) -> ca.Function:
+        """Ipopt on this NLP with ``options``, kept for the next solve with the same ones unless
+        ``keep`` is False (a solve's own time limit: a new one each time, and building one takes ms)."""
         key = repr(sorted(options["ipopt"].items()))
-        if key not in self.solvers:
-            quiet = not options["ipopt"].get("print_level")  # Ipopt's own lines show the progress otherwise
-            shown = {"iteration_callback": self.progress} if self.progress is not None and quiet else {}
-            self.solvers[key] = ca.nlpsol(name, "ipopt", self.block.problem, {**options, **self.block.options, **shown})
-        return self.solvers[key]
+        if key in self.solvers:
+            return self.solvers[key]
+        quiet = not options["ipopt"].get("print_level")  # Ipopt's own lines show the progress otherwise
+        shown = {"iteration_callback": self.progress} if self.progress is not None and quiet else {}
+        solver = ca.nlpsol(name, "ipopt", self.block.problem, {**options, **self.block.options, **shown})
+        if keep:
+            self.solvers[key] = solver
+        return solver
 
 
+#: The shortest time a phase is given (s) when a solve's time limit has run out before it starts:
+#: the phase then ends after an iteration or so, reported as Maximum_WallTime_Exceeded.
+MIN_WALL_TIME = 1e-3
 CACHE_SIZE = 64  # built NLPs kept in the process (each holds its model, Functions and solvers)
 _CACHE: LRUCache = LRUCache(maxsize=CACHE_SIZE)
 _PROGRESS_NAMES = itertools.count()  # casadi Callbacks need distinct names
@@ -339,7 +348,7 @@ class Problem:
         return self._guess(nlp, task, self._parameters(nlp, task, values), guess.blocks)
 
     def solve(self, values: Values | None = None, boundary: Boundary | None = None, guess: Guess | None = None,
-              pseudo_static: bool = True, warm_start: bool = False) -> Result:
+              pseudo_static: bool = True, warm_start: bool = False, time_limit: float | None = None) -> Result:
         """Solve with new values and boundary from ``guess`` and return a :class:`Result`.
 
         Parameters
@@ -352,6 +361,10 @@ class Problem:
         warm_start
             Start the dynamic phase from the pseudo-static phase's multipliers too, with the
             :data:`WARM_START` settings (the thesis's future-work item of Chapter 6).
+        time_limit
+            Seconds for the whole solve, every phase: each phase may use what the ones before left
+            (Ipopt's ``max_wall_time``, FATROP's guard, whichever is shorter with the Problem's own),
+            and one that runs out ends the solve as ``Maximum_WallTime_Exceeded``. None: no limit.
 
         Strategies that solve several times (a coarse grid first, mesh refinement) and the
         fidelity check after a solve are in :mod:`ocp.strategies` and :mod:`ocp.fidelity`;
@@ -360,6 +373,10 @@ class Problem:
         """
         values, boundary, guess = _checked(values, Values), _checked(boundary, Boundary), _checked(guess, Guess)
         t_start = time.perf_counter()
+        if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(time_limit, (int, float))
+                                       or not time_limit > 0 or not math.isfinite(time_limit)):
+            raise ValueError(f"time_limit must be a positive number of seconds or None, got {time_limit!r}")
+        deadline = None if time_limit is None else t_start + float(time_limit)
         task = self.task_with(values, boundary)
         check_task(self.model, task)
         if hasattr(self.scheme, "check"):
@@ -415,7 +432,8 @@ class Problem:
                 nlp.progress.start(f"{task.name}: {name.replace('_', '-')} phase on {task.N} intervals", lbx, ubx,
                                    lbg, ubg)
             t1 = time.perf_counter()
-            sol, stats = self._run_solver(nlp, f"{task.name}_{name}", duals, x0=x0, p=p, lbx=lbx, ubx=ubx,
+            left = None if deadline is None else max(deadline - time.perf_counter(), MIN_WALL_TIME)
+            sol, stats = self._run_solver(nlp, f"{task.name}_{name}", duals, left, x0=x0, p=p, lbx=lbx, ubx=ubx,
                                           lbg=lbg, ubg=ubg)
             wall_time = time.perf_counter() - t1
             if nlp.progress is not None:
@@ -442,13 +460,18 @@ class Problem:
         result.iterate = {"x": x, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]}
         return result
 
-    def _run_solver(self, nlp: NLP, name: str, duals: dict | None, **arguments) -> tuple[dict, dict]:
-        """One phase's solve by the Problem's solver: its solution in the block NLP's variables and
-        rows ({"x", "lam_x", "lam_g", "g"} as arrays) and its statistics, with "return_status" in
-        Ipopt's words for either solver."""
+    def _run_solver(self, nlp: NLP, name: str, duals: dict | None, left: float | None,
+                    **arguments) -> tuple[dict, dict]:
+        """One phase's solve by the Problem's solver, within ``left`` s (None: the Problem's own
+        limit): its solution in the block NLP's variables and rows ({"x", "lam_x", "lam_g", "g"} as
+        arrays) and its statistics, with "return_status" in Ipopt's words for either solver."""
+        own = self.ipopt if self.solver == "ipopt" else self.fatrop
+        limit = own.get("max_wall_time") if left is None else min(left, own.get("max_wall_time", math.inf))
         if self.solver == "ipopt":
-            ipopt = {**WARM_START, **self.ipopt} if duals is not None else self.ipopt
-            solver = nlp.solver(_solver_options(self.verbose, ipopt), name)
+            ipopt = {**WARM_START, **self.ipopt} if duals is not None else dict(self.ipopt)
+            if left is not None:
+                ipopt["max_wall_time"] = limit
+            solver = nlp.solver(_solver_options(self.verbose, ipopt), name, keep=left is None)
             sol = _run(solver, **arguments, **(duals or {}))
             stats = solver.stats()
             if stats["return_status"] == "Invalid_Option":
@@ -458,7 +481,7 @@ class Problem:
 
         form = nlp.stagewise()
         solver = nlp.fatrop(self.fatrop, name, self.verbose)
-        form.guard.arm(self.fatrop.get("max_wall_time"))
+        form.guard.arm(limit)
         sol = _run(solver, stop=form.guard.interrupt, x0=form.variables(arguments["x0"]), p=arguments["p"],
                    **form.bounds(*(arguments[k] for k in ("lbx", "ubx", "lbg", "ubg"))))
         stats = dict(solver.stats())

@@ -13,7 +13,7 @@ import robot
 from ocp import catalog
 from ocp.cli import main
 from ocp.cli.plan import parse_posture
-from ocp.humanoid import GROUND_POINTS, foot_of, planning_task
+from ocp.humanoid import GROUND_POINTS, foot_of, planning_task, posture
 from ocp.planner import Roadmap, Statics, plan
 from ocp.planner.roadmap import Edge, duration, solve_edge
 from robot.postures import foot_load
@@ -137,6 +137,17 @@ def test_an_end_too_far_from_any_posture_held_still_is_named(humanoid):
         plan(task, upside_down, task.goal, model=model, budget=5.0, workers=0, progress=False)
     with pytest.raises(ValueError, match="budget must be a positive"):
         plan(task, model=model, budget=float("nan"), workers=0)
+
+
+def test_a_spent_budget_stops_the_solve_under_way_and_keeps_its_status(humanoid):
+    """The budget bounds a solve once started, the straight line's first: prone -> all fours's
+    needs minutes (BENCHMARKS.md, "planner"), here it gets half of 2 s."""
+    task, model = humanoid
+    result = plan(task, posture("prone", model), posture("all_fours", model), model=model, budget=2.0,
+                  workers=0, progress=False)
+    first = result.validation["planner"]["candidates"][0]
+    assert first["source"] == "straight line" and first["status"] == "Maximum_WallTime_Exceeded"
+    assert not result.success and result.phases[-1].status == "Maximum_WallTime_Exceeded"
 
 
 def test_bad_start_and_goal_on_the_command_line(tmp_path, capsys):

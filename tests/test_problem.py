@@ -125,6 +125,25 @@ def test_the_solve_inputs_check_themselves(models, task):
 
 
 @pytest.mark.solve
+def test_a_time_limit_bounds_the_whole_solve_and_says_so(models, task):
+    """A limit the pseudo-static phase uses up ends the solve there; a limit past its end leaves
+    the dynamic phase what is left; neither keeps a solver per limit."""
+    problem = Problem(task, models["pinocchio"])
+    free = problem.solve()
+    assert free.success and [p.name for p in free.phases] == ["pseudo_static", "dynamic"]
+    kept = {static: len(problem.nlp(static).solvers) for static in (True, False)}
+    spent = problem.solve(time_limit=1e-3)
+    assert [(p.name, p.status) for p in spent.phases] == [("pseudo_static", "Maximum_WallTime_Exceeded")]
+    assert not spent.success and spent.failure == "Maximum_WallTime_Exceeded"
+    roomy = problem.solve(time_limit=600.0)
+    assert roomy.success and np.array_equal(roomy.q, free.q)  # a limit that never binds changes nothing
+    assert {static: len(problem.nlp(static).solvers) for static in (True, False)} == kept
+    for bad in (0.0, -1.0, float("nan"), float("inf"), True, "10"):
+        with pytest.raises(ValueError, match="time_limit must be a positive number of seconds"):
+            problem.solve(time_limit=bad)
+
+
+@pytest.mark.solve
 def test_kappa_sweep_searches_its_postures_with_the_swept_kappa(models, task):
     rows = studies.contact_sweep(task, models["closed_form"], "kappa", [2e4, 5e4])
     for row in rows:

@@ -29,6 +29,11 @@ ROUTES = 4
 IMPROVEMENT = 1e-6
 #: Largest joint motion (rad) a start or goal may need to be held still.
 MAX_MOVE = math.radians(20.0)
+#: Shares of the time left that the straight line's solve, and a round's edges, may use: the rest
+#: is for the routes (a straight line that needs minutes would otherwise spend the whole budget,
+#: and so would the first round's edges from an empty roadmap).
+LINE_SHARE = 0.5
+ROUND_SHARE = 0.5
 
 
 def _ends(statics, start, goal, max_move: float):
@@ -89,7 +94,8 @@ def plan(task, start=None, goal=None, model=None, budget: float = 60.0, roadmap=
         ``validation["planner"]``: how far the projection moved each joint of the ends
         (``start_moved``, ``goal_moved``, rad or m), the roadmap's size, every candidate solved,
         the chosen route (None: the straight line) and the best cost against time (``curve``).
-        A route's solve that starts before the budget ends is finished.
+        Every solve ends with the budget (``Problem.solve``'s ``time_limit``), the straight
+        line's at half of it; an edge that starts before the budget ends is finished.
     """
     from ocp import catalog, fidelity
     from ocp.planner.roadmap import DaskRunner, LocalRunner, Roadmap
@@ -128,16 +134,23 @@ def plan(task, start=None, goal=None, model=None, budget: float = 60.0, roadmap=
                             f"{max(0.0, budget - elapsed):.0f} s left; {text}", refresh=False)
         bar.update(min(budget, elapsed) - bar.n)
 
+    def left() -> float:
+        return deadline - time.monotonic()
+
     try:
         note("the straight line")  # before the cluster starts: the first candidate comes soonest
-        search.consider(full.solve(None, full.pseudo_static), "straight line", None)
+        search.consider(full.solve(None, LINE_SHARE * left()), "straight line", None)
         with runner_context as runner:
-            new, tried, done = [], set(), 0
+            new, tried, done, backlog = [], set(), 0, []
             while True:
-                # the ends join their nearest postures again as the roadmap grows; nearest edges first
-                jobs = sorted(graph.connections([s, g, *new], neighbours), key=lambda job: job[4])
+                # the ends join their nearest postures again as the roadmap grows, and the edges a
+                # round had no time for wait for the next; the ends' first, then the shortest
+                jobs = {job[:2]: job for job in [*backlog, *graph.connections([s, g, *new], neighbours)]
+                        if job[:2] not in graph.edges}
+                jobs = sorted(jobs.values(), key=lambda job: (s not in job[:2] and g not in job[:2], job[4]))
                 note(f"solving {len(jobs)} edges")
-                graph.connect(jobs, runner, deadline, on_edge=lambda e: note("edges"))
+                graph.connect(jobs, runner, time.monotonic() + ROUND_SHARE * left(), on_edge=lambda e: note("edges"))
+                backlog = [job for job in jobs if job[:2] not in graph.edges]
                 if folder is not None:
                     graph.save(folder)  # after every round: another process may read it
                 # the cheapest routes not solved yet, each stitched into the whole task's guess
@@ -147,7 +160,7 @@ def plan(task, start=None, goal=None, model=None, budget: float = 60.0, roadmap=
                         break
                     tried.add(tuple(route))
                     note(f"solving route {len(tried)}")
-                    search.consider(full.solve(graph.stitched(route, task), full.pseudo_static), "route", route)
+                    search.consider(full.solve(graph.stitched(route, task), left()), "route", route)
                 if time.monotonic() >= deadline or (rounds is not None and done >= rounds):
                     break
                 done += 1
@@ -213,11 +226,13 @@ class _FullSolver:
         self.problem = Problem(task, model)
         self.pseudo_static = pseudo_static_default(task, model)
 
-    def solve(self, blocks, pseudo_static: bool):
+    def solve(self, blocks, time_limit: float):
         from ocp.inputs import Guess
+        from ocp.problem import MIN_WALL_TIME
 
         guess = Guess(blocks={k: blocks[k] for k in ("q", "v")}) if blocks is not None else None
-        return self.problem.solve(guess=guess, pseudo_static=pseudo_static)
+        return self.problem.solve(guess=guess, pseudo_static=self.pseudo_static,
+                                  time_limit=max(time_limit, MIN_WALL_TIME))  # once spent: stops at once
 
 
 @contextlib.contextmanager

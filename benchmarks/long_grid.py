@@ -85,7 +85,7 @@ def main() -> int:
     ]
     for backend, start, coarse, fine, wall, result in rows:
         lines.append(f"| {backend} | {start} | {coarse} | {fine.iterations} | {fine.status} | {fine.wall_time:.0f} | "
-                     f"{wall:.0f} | {sum(result.costs.values()):.0f} | {result.validation['max_defect']:.1e} |")
+                     f"{wall:.0f} | {result.total_cost:.0f} | {result.validation['max_defect']:.1e} |")
     text = "\n".join(lines)
     print(text)
     write_section("long_grid", text)

@@ -89,14 +89,10 @@ def straight_and_multistart(task, model, spend: float, seed: int) -> dict:
         if result.success:
             elapsed = time.perf_counter() - t0
             first = first if first is not None else elapsed
-            if best is None or _cost(result) < _cost(best):
+            if best is None or result.total_cost < best.total_cost:
                 best, t_best = result, elapsed
     return {"line": line, "line_time": t_line, "multi": best, "multi_first": first, "multi_best": t_best,
             "starts": starts}
-
-
-def _cost(result) -> float:
-    return float(sum(result.costs.values()))
 
 
 def query(folder: Path, start: str, goal: str, budget: float, workers: int, seed: int, work: Path):
@@ -166,7 +162,7 @@ def _plain(row: dict) -> dict:
     out = dict(row)
     for key in ("line", "multi", "plan"):
         result = row[key]
-        out[key] = _cost(result) if result is not None and result.success else None
+        out[key] = result.total_cost if result is not None and result.success else None
     return out
 
 

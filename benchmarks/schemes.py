@@ -31,7 +31,7 @@ from sections import machine, write_section  # noqa: E402
 def row(label, result, seconds, variables) -> str:
     f = result.validation["fidelity"]
     return (f"| {result.task} | {label} | {result.definition.N} | {variables} | {result.iterations} | {seconds:.2f} | "
-            f"{sum(result.costs.values()):.1f} | {1000 * f['max_angle_error']:.2f} | {1000 * f['p90_angle_error']:.2f} | "
+            f"{result.total_cost:.1f} | {1000 * f['max_angle_error']:.2f} | {1000 * f['p90_angle_error']:.2f} | "
             f"{result.success} |")
 
 

@@ -132,7 +132,7 @@ def main() -> int:
         rk4 = (cell(*shooting["rk4"][:2], f" ({shooting['rk4'][2]})") if "rk4" in shooting
                else earlier.get(name, "no earlier run") + " †")
         radau, t_radau, steps = shooting["radau"] if "radau" in shooting else (None, None, None)
-        costs = [sum(r.costs.values()) for r in (reference, hs, radau) if r is not None]
+        costs = [r.total_cost for r in (reference, hs, radau) if r is not None]
         lines.append("| " + " | ".join([
             name, f"{lam:.0f}", f"{1000 * RK4_REAL_LIMIT / lam:.2f}", cell(reference, t_mid),
             cell(refined, t_refined, f" ({refined.definition.N})"), cell(hs, t_hs), rk4,

@@ -60,7 +60,7 @@ def one(task_name: str, solver: str, phase: str, repeats: int, verbose: bool = F
     ph = runs[-1].phases[0]
     record = {"task": task_name, "solver": solver, "phase": phase, "status": ph.status, "success": ph.success,
               "iterations": ph.iterations, "wall": statistics.median(r.phases[0].wall_time for r in runs),
-              "cost": sum(runs[-1].costs.values()), "valid": runs[-1].validation["ok"]}
+              "cost": runs[-1].total_cost, "valid": runs[-1].validation["ok"]}
     if solver == "fatrop":
         stats = problem.nlp(phase == "ps").solvers
         fatrop = next(v for k, v in stats.items() if k != "stagewise").stats()["fatrop"]

@@ -110,7 +110,7 @@ def one(task_name: str, impl: str, N: int, max_wall: float | None, start: str = 
               for ph, n, mb, search in zip(result.phases, factorizations, factor_mb, searching)]
     return {"task": task_name, "impl": impl, "N": N, "start": start, "success": result.success,
             "iterations": result.iterations, "ipopt": result.solve_time, "in_process": time.perf_counter() - t0,
-            "phases": phases, "cost": sum(result.costs.values())}
+            "phases": phases, "cost": result.total_cost}
 
 
 def process(task_name: str, impl: str, N: int = 100, max_wall: float | None = None, start: str = "plain") -> dict:

@@ -128,6 +128,12 @@ class Result:
         return sum(p.wall_time for p in self.phases)
 
     @property
+    def total_cost(self) -> float:
+        """The motion's cost: the sum of its cost terms (``costs``), what every comparison of two
+        motions compares."""
+        return float(sum(self.costs.values()))
+
+    @property
     def transcription(self):
         from ocp.transcriptions import transcription
 
@@ -164,7 +170,7 @@ class Result:
 
     def summary(self) -> str:
         phases = " + ".join(f"{p.name} {p.iterations} it {p.wall_time:.2f} s ({p.status})" for p in self.phases)
-        total = sum(self.costs.values())
+        total = self.total_cost
         shares = ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in self.costs.items()) if total else ""
         v = self.validation
         nan = float("nan")

@@ -41,12 +41,12 @@ def test_every_kept_sample_can_be_held_still_by_an_independent_check(humanoid, s
     assert ok.sum() >= 8
     before = [foot_load(model, t, GROUND_POINTS, task.contact, foot_of(task)).feasible for t in targets]
     assert not all(before)  # the projection had work to do
-    for posture in q[ok]:
+    for held in q[ok]:
         # robot.postures' own statics (numpy on the feet's margins), not the projection's rows
-        assert foot_load(model, posture, GROUND_POINTS, task.contact, foot_of(task)).feasible
-        heights = np.array(model.points(posture))[1]
+        assert foot_load(model, held, GROUND_POINTS, task.contact, foot_of(task)).feasible
+        heights = np.array(model.points(held))[1]
         assert heights.min() >= -statics.deepest - 1e-9  # every point but the ankle is a contact here
-        assert np.all(posture >= model.q_lower) and np.all(posture <= model.q_upper)
+        assert np.all(held >= model.q_lower) and np.all(held <= model.q_upper)
     # no deeper than the law sinks under the whole weight
     weight = model.total_mass * 9.81
     assert float(task.contact.normal_force(-statics.deepest)) == pytest.approx(weight, rel=1e-9)
@@ -175,6 +175,7 @@ def test_a_seeded_plan_on_a_robot_of_the_examples_is_reproducible_and_validated(
     (first, roadmap), (second, again) = runs
     assert first.success and np.allclose(first.q[-1], (0.8, 0.0), atol=1e-6)
     assert roadmap.labels[:2] == ["query", "query"] and 4 <= len(roadmap) - 2 <= 8  # two rounds of four samples
+    assert first.validation["planner"]["ends"] == [0, 1]
     gravity = np.array(roadmap.model.gravity.map(len(roadmap))(roadmap.q.T))
     assert np.abs(gravity[1]).max() < 1e-6  # the pole's own weight holds no torque: hanging or upright
     assert np.array_equal(roadmap.q, again.q)

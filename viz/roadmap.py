@@ -25,11 +25,13 @@ def layout(features: np.ndarray) -> np.ndarray:
 
 def roadmap_figure(result, roadmap):
     """Every posture of ``roadmap`` as a small stick figure at its place in :func:`layout`, the
-    edges found as grey lines and the route of ``result`` (its ``validation["planner"]``) in red."""
+    edges found as grey lines, the route of ``result`` (its ``validation["planner"]``) and the
+    query's start and goal in red."""
     from ocp.planner.roadmap import features
 
     info = result.validation.get("planner", {})
     route = info.get("route") or []
+    ends = info.get("ends") or route[::max(len(route) - 1, 1)]  # the route's ends in older Results
     xy = layout(features(roadmap.model, roadmap.q))
     width = max(np.ptp(xy[:, 0]), np.ptp(xy[:, 1]), 1e-9)
     fig, ax = plt.subplots(figsize=(9, 7))
@@ -41,13 +43,12 @@ def roadmap_figure(result, roadmap):
     size = max(np.ptp(p, axis=1).max() for p in points) or 1.0
     for k, (p, (x, y)) in enumerate(zip(points, xy)):
         label = roadmap.labels[k]
-        color = "tab:red" if k in route else ("tab:blue" if label == "query" else "0.35")
+        color = "tab:red" if k in route or k in ends else ("tab:blue" if label == "query" else "0.35")
         s = FIGURE_SCALE * width / size
         ax.plot(x + s * p[0], y + s * p[1], "-", color=color, lw=1.4, zorder=4, solid_capstyle="round")
         ax.plot(x + s * p[0, 0], y + s * p[1, 0], "s", color=color, ms=2.5, zorder=4)  # the base
-    if route:
-        for k, text in ((route[0], "start"), (route[-1], "goal")):
-            ax.annotate(text, xy[k], textcoords="offset points", xytext=(0, -14), ha="center", color="tab:red")
+    for k, text in zip(ends, ("start", "goal")):
+        ax.annotate(text, xy[k], textcoords="offset points", xytext=(0, -14), ha="center", color="tab:red")
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])

@@ -43,14 +43,14 @@ def seeds(seed: int, n: int) -> list[list[int]]:
 
 def group_optima(results: dict, cost_tol: float = COST_TOL, motion_tol: float = MOTION_TOL) -> list[list[str]]:
     """Group {run id: Result} into optima, cheapest first; each group's first run is its cheapest."""
-    order = sorted(results, key=lambda k: sum(results[k].costs.values()))
+    order = sorted(results, key=lambda k: results[k].total_cost)
     groups: list[list[str]] = []
     for k in order:
         r = results[k]
-        cost = sum(r.costs.values())
+        cost = r.total_cost
         for group in groups:
             rep = results[group[0]]
-            rep_cost = sum(rep.costs.values())
+            rep_cost = rep.total_cost
             same_cost = abs(cost - rep_cost) <= cost_tol * max(abs(rep_cost), 1e-12)
             if same_cost and float(np.sqrt(np.mean((r.q - rep.q) ** 2))) <= motion_tol:
                 group.append(k)
@@ -99,7 +99,7 @@ def multistart(task, n: int = 16, seed: int = 0, scale: float = 0.3, out=None, b
                  progress=progress, client=client, model=model)
     results = {r["run"]: Result.load(Path(out) / r["result"]) for r in rows if r.get("success")}
     groups = group_optima(results, cost_tol, motion_tol)
-    optima = [Optimum(g[0], g, float(sum(results[g[0]].costs.values())), Path(out) / "runs" / g[0]) for g in groups]
+    optima = [Optimum(g[0], g, results[g[0]].total_cost, Path(out) / "runs" / g[0]) for g in groups]
     return optima, rows
 
 

@@ -251,7 +251,7 @@ def describe(result) -> dict:
     v = result.validation
     row = {"success": result.success, "status": result.status, "failure": result.failure,
            "iterations": result.iterations, "phases": "+".join(str(p.iterations) for p in result.phases),
-           "solve_time": result.solve_time, "cost": float(sum(result.costs.values()))}
+           "solve_time": result.solve_time, "cost": result.total_cost}
     row.update({f"cost.{k}": float(c) for k, c in result.costs.items()})
     for j, b in enumerate(v.get("budgets") or ()):
         row[f"budget.{j}"] = b["value"]

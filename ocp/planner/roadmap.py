@@ -114,7 +114,7 @@ def solve_edge(task, model, start, goal, T: float) -> dict:
     except Exception as err:  # noqa: BLE001 (a failed local solve is a missing edge, never the planner's end)
         return {"success": False, "cost": math.inf, "status": f"error: {type(err).__name__}: {err}",
                 "time": time.perf_counter() - t0}
-    out = {"success": result.success, "cost": float(sum(result.costs.values())),
+    out = {"success": result.success, "cost": result.total_cost,
            "status": result.status if result.success else result.failure, "time": time.perf_counter() - t0}
     if result.success:
         out.update(q=result.q, v=result.v, u=result.u)

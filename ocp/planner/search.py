@@ -179,16 +179,12 @@ def plan(task, start=None, goal=None, model=None, budget: float = 60.0, roadmap=
         "postures": len(graph), "edges_tried": len(graph.edges), "edges_found": len(graph.found),
         "roadmap_build_time": graph.build_time, "budget": float(budget), "seed": seed,
         "time": time.monotonic() - t_start, "curve": curve, "candidates": candidates,
-        "route": search.route,
+        "route": search.route, "ends": [s, g],  # the start's and goal's postures in the roadmap
         "roadmap": None if folder is None else str(folder.resolve()),
     }
     result.roadmap = graph  # in memory only, for figures
     catalog.remember(result, spec)  # a task file's Result rebuilds its robot from it
     return result
-
-
-def _cost(result) -> float:
-    return float(sum(result.costs.values()))
 
 
 class _Search:
@@ -202,15 +198,15 @@ class _Search:
 
     @property
     def best_text(self) -> str:
-        return "-" if self.best is None else f"{_cost(self.best):.5g}"
+        return "-" if self.best is None else f"{self.best.total_cost:.5g}"
 
     def consider(self, result, source: str, route) -> None:
         elapsed = time.monotonic() - self.t_start
-        cost = _cost(result)
+        cost = result.total_cost
         self.candidates.append({"source": source, "time": elapsed, "success": result.success, "cost": cost,
                                 "status": result.status if result.success else result.failure, "route": route})
         self.last = result
-        if result.success and (self.best is None or cost < _cost(self.best) * (1 - IMPROVEMENT)):
+        if result.success and (self.best is None or cost < self.best.total_cost * (1 - IMPROVEMENT)):
             self.best, self.route = result, route
             self.curve.append({"time": elapsed, "cost": cost, "source": source})
 

@@ -106,6 +106,10 @@ def test_a_fatrop_solve_past_its_wall_time_stops_and_says_so(pendulum):
     result = Problem(task, model, solver="fatrop", fatrop={"max_wall_time": 0.0}).solve(pseudo_static=False)
     assert result.phases[0].status == "Maximum_WallTime_Exceeded" and not result.success
     assert "Maximum_WallTime_Exceeded" in result.failure
+    # a solve's own time limit arms the same guard, the shorter of the two
+    roomy = Problem(task, model, solver="fatrop", fatrop={"max_wall_time": 0.0}).solve(pseudo_static=False,
+                                                                                       time_limit=600.0)
+    assert roomy.phases[0].status == "Maximum_WallTime_Exceeded"
 
 
 @pytest.mark.solve

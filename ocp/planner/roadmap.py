@@ -31,7 +31,6 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
-from cachetools import LRUCache
 
 from ocp.storage import dumps_json, write_atomic
 
@@ -94,23 +93,17 @@ def task_key(task) -> str:
 
 # -- solving an edge (on a Dask worker, or here) --------------------------------------------------
 
-_PROBLEMS: LRUCache = LRUCache(maxsize=8)  # per process: one local Problem per task structure
-
-
 def solve_edge(task, model, start, goal, T: float) -> dict:
     """The local problem from ``start`` to ``goal`` (at rest) in ``T`` s: {success, cost, status,
     time, q, v, u}; any error is a failed edge naming it."""
     from ocp.formulation import pseudo_static_default
     from ocp.inputs import Boundary, Values
-    from ocp.problem import Problem, structure
+    from ocp.problem import Problem
 
     t0 = time.perf_counter()
-    try:
-        key = (id(model), structure(task))
-        if key not in _PROBLEMS:
-            _PROBLEMS[key] = Problem(task, model)
-        result = _PROBLEMS[key].solve(Values(T=T), Boundary(start=tuple(start), goal=tuple(goal)),
-                                      pseudo_static=pseudo_static_default(task, model))
+    try:  # a Problem is cheap: its NLP is built once per structure and process (ocp.problem's cache)
+        result = Problem(task, model).solve(Values(T=T), Boundary(start=tuple(start), goal=tuple(goal)),
+                                            pseudo_static=pseudo_static_default(task, model))
     except Exception as err:  # noqa: BLE001 (a failed local solve is a missing edge, never the planner's end)
         return {"success": False, "cost": math.inf, "status": f"error: {type(err).__name__}: {err}",
                 "time": time.perf_counter() - t0}

@@ -145,8 +145,7 @@ def plan(task, start=None, goal=None, model=None, budget: float = 60.0, roadmap=
             while True:
                 # the ends join their nearest postures again as the roadmap grows, and the edges a
                 # round had no time for wait for the next; the ends' first, then the shortest
-                jobs = {job[:2]: job for job in [*backlog, *graph.connections([s, g, *new], neighbours)]
-                        if job[:2] not in graph.edges}
+                jobs = {job[:2]: job for job in [*backlog, *graph.connections([s, g, *new], neighbours)]}
                 jobs = sorted(jobs.values(), key=lambda job: (s not in job[:2] and g not in job[:2], job[4]))
                 note(f"solving {len(jobs)} edges")
                 graph.connect(jobs, runner, time.monotonic() + ROUND_SHARE * left(), on_edge=lambda e: note("edges"))

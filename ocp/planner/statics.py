@@ -53,7 +53,7 @@ class Statics:
     def __init__(self, task, model, max_iter: int = 200):
         self.task, self.model = task, model
         self.lower, self.upper = joint_bounds(model, task)
-        weight = model.total_mass * float(np.linalg.norm(model.gravity_vector))
+        self.weight = weight = model.total_mass * float(np.linalg.norm(model.gravity_vector))
         # the smooth law carries weight only below F0 by sinking: a contact may sink as deep as it
         # would under the whole weight, y = -F0/kappa log2(exp(W log 2 / F0) - 1), no deeper
         c = task.contact
@@ -111,8 +111,7 @@ class Statics:
     def touching(self, q) -> tuple[str, ...]:
         """The contacts of ``q`` (nq,) that carry at least :data:`TOUCH_SHARE` of the weight."""
         fn = np.array(self.contact_forces(np.asarray(q, dtype=float))).ravel()
-        weight = self.model.total_mass * float(np.linalg.norm(self.model.gravity_vector))
-        return tuple(self.model.point_names[k] for k in np.flatnonzero(fn >= TOUCH_SHARE * weight))
+        return tuple(self.model.point_names[k] for k in np.flatnonzero(fn >= TOUCH_SHARE * self.weight))
 
     # -- sampling and projection ---------------------------------------------------------------
 

@@ -48,7 +48,7 @@ def resolve(spec, backend: str = robot.DEFAULT_BACKEND, model: robot.Model | Non
     spec
         An :class:`ocp.Task` (on ``model``, else the humanoid of ``backend``), a built-in task's
         name (:data:`ocp.humanoid.TASK_NAMES`: the task of :func:`ocp.humanoid.humanoid_task` on
-        ``model``, else the humanoid of ``backend``) or the path of a ``.toml`` task file (its
+        ``model``, else the humanoid of ``backend``, its postures searched on that model) or the path of a ``.toml`` task file (its
         Task and robot, :func:`ocp.task_file.load`; ``backend`` must be pinocchio).
     """
     what = kind(spec)
@@ -56,11 +56,12 @@ def resolve(spec, backend: str = robot.DEFAULT_BACKEND, model: robot.Model | Non
         if model is not None:
             raise ValueError(f"{spec}: a task file brings its own robot (its urdf); model= is for an ocp.Task")
         return task_file.load(spec, backend=backend)
-    if what == "builtin":
+    model = model or robot.humanoid(backend)
+    if what == "builtin":  # its postures searched on the model it is solved on: no second model built
         from ocp.humanoid import humanoid_task
 
-        spec = humanoid_task(spec)
-    return spec, model or robot.humanoid(backend)
+        spec = humanoid_task(spec, model=model)
+    return spec, model
 
 
 def remember(result, spec) -> None:

@@ -23,6 +23,7 @@ from ocp.humanoid import Weights, humanoid_task
 from ocp.problem import Problem
 from ocp.storage import dumps_json
 from ocp.tasks import Task
+from robot.contact import ContactModel
 from robot.urdf import example_robot_urdf
 
 pytestmark = pytest.mark.solve
@@ -205,6 +206,39 @@ def test_another_robot_needs_its_model_and_integrators_are_built_once(pendulum, 
     quick = fidelity.check(exact_swing, model=pendulum, open_loop=False)
     assert quick["angle_errors"] == fidelity.check(exact_swing, model=pendulum)["angle_errors"]
     assert quick["open_loop_q"] is None and quick["drift_time"] is None and quick["open_loop_final_angle_error"] is None
+
+
+def test_the_compiled_ode_integrates_as_casadis_virtual_machine(pendulum, swings):
+    result = swings[20]
+    x0 = np.concatenate([result.q[3], result.v[3]])
+    contact = list(ContactModel().values().values())
+    p = np.concatenate([result.u[3], result.u[4], contact, [result.t[4] - result.t[3]]])
+    compiled, vm = (fidelity.simulator(pendulum, (), compiled=c) for c in (True, False))
+    assert "External" in str(compiled.integrator.oracle()) and "External" not in str(vm.integrator.oracle())
+    end = compiled.run(x0, p)
+    np.testing.assert_allclose(end, vm.run(x0, p), rtol=1e-10, atol=1e-12)
+    assert np.abs(end - x0).max() > 1e-3  # the interval moved: the agreement is about something
+
+
+def test_the_open_loop_stops_once_it_is_lost(pendulum, swings):
+    plan = swings[30]  # a midpoint plan: the open loop leaves it
+    whole = fidelity.check(plan, model=pendulum, lost_threshold=math.inf)
+    assert whole["lost_time"] is None and np.isfinite(whole["open_loop_final_angle_error"])
+    deviation = np.abs(np.array(whole["open_loop_q"]) - plan.q).max(axis=1)
+    threshold = 0.5 * deviation.max()
+    assert threshold > whole["settings"]["drift_threshold"]
+    stopped = fidelity.check(plan, model=pendulum, lost_threshold=threshold)
+    k = int(np.argmax(deviation > threshold))  # the first node that far off
+    assert stopped["lost_time"] == pytest.approx(plan.t[k])
+    q = np.array(stopped["open_loop_q"])
+    np.testing.assert_allclose(q[:k + 1], np.array(whole["open_loop_q"])[:k + 1], rtol=0, atol=1e-12)
+    assert np.all(np.isnan(q[k + 1:])) and stopped["open_loop_final_angle_error"] == math.inf
+    assert stopped["drift_time"] == whole["drift_time"] and "stopped there" in fidelity.summary(stopped)
+    for bad in (0.0, -1.0, math.nan, True):
+        with pytest.raises(ValueError, match="lost_threshold"):
+            fidelity.check(plan, model=pendulum, lost_threshold=bad)
+    with pytest.raises(ValueError, match="below drift_threshold"):
+        fidelity.check(plan, model=pendulum, lost_threshold=0.05)
 
 
 def test_figure_shows_the_task_and_the_largest_error(pendulum, exact_swing, humanoid20):

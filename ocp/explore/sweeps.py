@@ -40,7 +40,6 @@ from pathlib import Path
 import numpy as np
 from cachetools import LRUCache
 from filelock import FileLock, Timeout
-from tqdm import tqdm
 
 import robot
 from ocp.contacts import FORMULATIONS
@@ -314,14 +313,16 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, timeou
             local.close()
 
 
-def progress_bar(ids: list[str], rows: dict, enabled: bool = True, file=None) -> tqdm:
+def progress_bar(ids: list[str], rows: dict, enabled: bool = True, file=None):
     """A tqdm bar on stderr over a sweep's runs ``ids``, starting from those finished in ``rows``
     (by id): runs done of all, ok and failed counts, elapsed time and the time left."""
+    from tqdm import tqdm  # here: tqdm's import costs the CLI's start 15 ms, and only a sweep shows one
+
     return tqdm(total=len(ids), initial=sum(i in rows for i in ids), unit="run", desc="sweep",
                 postfix=_tally(ids, rows), file=file if file is not None else sys.stderr, disable=not enabled)
 
 
-def advance(bar: tqdm, ids: list[str], rows: dict) -> None:
+def advance(bar, ids: list[str], rows: dict) -> None:
     """One more run of ``ids`` has its row in ``rows``."""
     bar.set_postfix_str(_tally(ids, rows), refresh=False)
     bar.update()
@@ -582,7 +583,7 @@ def sweep(task, grid: dict | None = None, out=None, runs: list[dict] | None = No
         folder.close()
 
 
-def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar: tqdm, ordered, model=None,
+def _run_all(client, task, todo, folder: SweepDir, rows: dict, ids: list, bar, ordered, model=None,
              task_file=None) -> None:
     from distributed import as_completed
 

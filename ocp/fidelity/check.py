@@ -37,6 +37,10 @@ from ocp.formulation import contact_points
 from robot.contact import ContactModel
 
 DRIFT_THRESHOLD = 0.1  # rad: the open loop has left the plan when an angle is this far from it
+# rad: the open loop stops once an angle is this far from the plan. Beyond it the motion is fast
+# and chaotic (its state at T changed by tens of radians with the last bits of the ODE's
+# arithmetic) and took most of the check's time; it says nothing more about the plan.
+LOST_THRESHOLD = 1.0
 _CONTROL_AT = (0.25, 0.75)  # where inside an interval the control is sampled (fractions of dt)
 
 def result_model(result, model=None):
@@ -78,7 +82,8 @@ def _percentile(values: np.ndarray, pct: float) -> float:
 
 
 def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_threshold: float = DRIFT_THRESHOLD,
-          max_num_steps: int = MAX_NUM_STEPS, open_loop: bool = True) -> dict:
+          max_num_steps: int = MAX_NUM_STEPS, open_loop: bool = True, lost_threshold: float = LOST_THRESHOLD,
+          compiled: bool | None = None) -> dict:
     """Re-integrate every interval of ``result`` and the whole horizon open loop.
 
     Parameters
@@ -95,8 +100,12 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
     max_num_steps
         CVODES steps allowed per interval; an interval it cannot finish reports inf.
     open_loop
-        Also simulate the whole horizon open loop (about two thirds of the time taken: once
-        it has left the plan the motion is fast and chaotic); False leaves its entries None.
+        Also simulate the horizon open loop, until an angle is ``lost_threshold`` (rad) from the
+        plan; False leaves its entries None.
+    compiled
+        Integrate the ODE compiled to C (:func:`ocp.fidelity.integrator.simulator`); None: as
+        the Result's NLP was (``result.options["compiled"]``: no compiler is needed for a
+        Result solved without one).
 
     Returns
     -------
@@ -115,17 +124,26 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
       ``drift_threshold`` from the plan, at the nodes (where the plan is a state: between them
       the transcription's interpolation is no motion to compare with), the start of the
       interval where the open loop failed if it failed first, or None; ``open_loop_failure``:
-      None or {interval, reason};
+      None or {interval, reason}; ``lost_time`` (s): the node where an angle was first
+      ``lost_threshold`` from the plan and the open loop stopped (nan after it in
+      ``open_loop_q``; the final and largest errors are then inf), or None;
     - ``settings``: tolerances, threshold, the points carrying forces; ``wall_time`` (s).
     """
     t_start = time.perf_counter()
+    for name, value in (("drift_threshold", drift_threshold), ("lost_threshold", lost_threshold)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise ValueError(f"{name} must be a positive angle in rad (inf for none), got {value!r}")
+    if lost_threshold < drift_threshold:
+        raise ValueError(f"lost_threshold {lost_threshold:g} rad is below drift_threshold {drift_threshold:g} rad: "
+                         "the open loop would stop before it could drift")
     task = result.definition
     if task is None:
         raise ValueError(f"the Result of {result.task!r} has no task definition (schema 1): it cannot be checked")
     model = result_model(result, model)
     inactive = result.options.get("inactive", "minimal")
     force_points = contact_points(model, task, inactive).force_points
-    sim = simulator(model, force_points, rtol, atol, max_num_steps)
+    compiled = bool(result.options.get("compiled", True)) if compiled is None else bool(compiled)
+    sim = simulator(model, force_points, rtol, atol, max_num_steps, compiled=compiled)
     t, q, v = np.asarray(result.t, float), np.asarray(result.q, float), np.asarray(result.v, float)
     N, nq = q.shape[0] - 1, q.shape[1]
     dt = np.diff(t)
@@ -159,7 +177,7 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
     # The whole horizon open loop from (q_0, v_0).
     loop = np.full((N + 1, 2 * nq), np.nan)
     loop[0] = np.hstack([q[0], v[0]])
-    failure = None
+    failure, lost = None, None
     for i in range(N if open_loop else 0):
         try:
             loop[i + 1] = sim.run(loop[i], p[i])
@@ -170,13 +188,16 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
             loop[i + 1] = np.nan
             failure = {"interval": i, "reason": "the integration gave a non-finite state"}
             break
-    deviation = np.abs(loop[:, :nq] - q).max(axis=1)  # nan after a failure
+        if np.abs(loop[i + 1, :nq] - q[i + 1]).max() > lost_threshold:
+            lost = float(t[i + 1])
+            break
+    deviation = np.abs(loop[:, :nq] - q).max(axis=1)  # nan after a failure or the stop
     with np.errstate(invalid="ignore"):
         over = np.flatnonzero(deviation > drift_threshold)
     drift = float(t[over[0]]) if over.size else None
     if failure is not None and (drift is None or drift > t[failure["interval"]]):
         drift = float(t[failure["interval"]])
-    final = float(deviation[-1]) if failure is None else math.inf
+    final = float(deviation[-1]) if failure is None and lost is None else math.inf
     reached = deviation[np.isfinite(deviation)]
     loop_q = [[float(x) for x in row] for row in loop[:, :nq]]
     if not open_loop:
@@ -194,11 +215,14 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
         "failures": failures,
         "open_loop_q": loop_q,
         "open_loop_final_angle_error": final,
-        "open_loop_max_angle_error": None if not open_loop else float(reached.max()) if failure is None else math.inf,
+        "open_loop_max_angle_error": (None if not open_loop else math.inf if failure is not None or lost is not None
+                                      else float(reached.max())),
         "drift_time": drift,
+        "lost_time": lost,
         "open_loop_failure": failure,
         "settings": {"integrator": "cvodes", "rtol": float(rtol), "atol": float(atol),
                      "max_num_steps": int(max_num_steps), "drift_threshold": float(drift_threshold),
+                     "lost_threshold": float(lost_threshold),
                      "open_loop": bool(open_loop),
                      "force_points": [model.point_names[k] for k in force_points],
                      "backend": model.backend},
@@ -214,8 +238,10 @@ def summary(report: dict) -> str:
             f"{report['p90_velocity_error']:.3g}); worst interval {w['index']} at {w['time']:.2f} s")
     if report["settings"].get("open_loop", True):
         threshold = report["settings"]["drift_threshold"]
-        text += (f"; open loop: {f'within {threshold:g} rad of the plan' if drift is None else f'leaves the plan at {drift:.2f} s'}"
-                 f", {report['open_loop_final_angle_error']:.3g} rad off at the end")
+        text += f"; open loop: {f'within {threshold:g} rad of the plan' if drift is None else f'leaves the plan at {drift:.2f} s'}"
+        lost = report.get("lost_time")
+        text += (f", {report['open_loop_final_angle_error']:.3g} rad off at the end" if lost is None else
+                 f", {report['settings']['lost_threshold']:g} rad off at {lost:.2f} s (stopped there)")
         if report["open_loop_failure"]:
             text += f" (failed on interval {report['open_loop_failure']['interval']})"
     if report["failures"]:

@@ -8,10 +8,13 @@ link's centre of mass (a push).
 
 from __future__ import annotations
 
+import os
+
 import casadi as ca
 import numpy as np
 from cachetools import LRUCache
 
+from ocp.codegen import compile_functions
 from robot.contact import ContactModel
 
 MAX_NUM_STEPS = 200_000  # CVODES steps per interval before it gives up
@@ -24,7 +27,7 @@ class Integrator:
     """The unit-interval integrator of one model and force-point set, and its maps by N."""
 
     def __init__(self, model, force_points: tuple[int, ...], rtol: float, atol: float, max_num_steps: int,
-                 push_link: int | None = None):
+                 push_link: int | None = None, compiled: bool = True):
         nq, nc = model.nq, len(ContactModel.names())
         self.model, self.force_points, self.nq = model, force_points, nq  # keeps the model (and its id) alive
         self.push_link = push_link
@@ -43,15 +46,23 @@ class Integrator:
             tau += link_com_jacobian(model, push_link)(q).T @ p[-2:]
         rhs = ca.vertcat(v, model.forward_dynamics(q, v, tau))
         self.ode = ca.Function("fidelity_ode", [s, x, p], [dt * rhs], ["s", "x", "p"], ["ode"])
+        # CVODES evaluates the ODE and its Jacobian thousands of times per interval: compiled, they
+        # cost a third of casadi's virtual machine (ocp.codegen caches the library on disk).
+        none = ca.SX(0, 1)
+        dae = ca.Function("fidelity_dae", [s, x, ca.SX.sym("z", 0), p, ca.SX.sym("u", 0)],
+                          [dt * rhs, none, none, none], ca.dyn_in(), ca.dyn_out())
+        if compiled:
+            dae = compile_functions({"fidelity": {"dae": dae, "jac": dae.jacobian()}})["fidelity"]["dae"]
         options = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
                    "disable_internal_warnings": True}
-        self.integrator = ca.integrator("fidelity", "cvodes", {"t": s, "x": x, "p": p, "ode": self.ode(s, x, p)},
-                                        0.0, 1.0, options)
+        self.integrator = ca.integrator("fidelity", "cvodes", dae, 0.0, 1.0, options)
         self.maps: dict[int, ca.Function] = {}
 
     def mapped(self, N: int) -> ca.Function:
+        """The integrator over N intervals at once, on the machine's cores (each interval is
+        independent)."""
         if N not in self.maps:
-            self.maps[N] = self.integrator.map(N)
+            self.maps[N] = self.integrator.map(N, "thread", min(N, os.cpu_count() or 1))
         return self.maps[N]
 
     def run(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -60,17 +71,19 @@ class Integrator:
 
 
 def simulator(model, force_points, rtol: float = 1e-8, atol: float = 1e-10,
-              max_num_steps: int = MAX_NUM_STEPS, push_link: int | None = None) -> Integrator:
+              max_num_steps: int = MAX_NUM_STEPS, push_link: int | None = None, compiled: bool = True) -> Integrator:
     """The cached integrator of ``model`` with contact forces on ``force_points`` (indices).
 
     Its parameters are ``p = [u(0); u(1); contact parameters; dt]`` (2 nq + 5 values: the
     control at the interval's start and end, N m; :class:`ContactModel` values; the interval's
     length, s), followed by ``[F_x; F_y]`` (N), a force on the centre of mass of link
-    ``push_link`` (an index into ``model.link_names``), when it is not None.
+    ``push_link`` (an index into ``model.link_names``), when it is not None. ``compiled``: the
+    ODE and its Jacobian as compiled C (:mod:`ocp.codegen`), else evaluated in casadi's virtual
+    machine (no compiler needed).
     """
-    key = (id(model), tuple(force_points), float(rtol), float(atol), int(max_num_steps), push_link)
+    key = (id(model), tuple(force_points), float(rtol), float(atol), int(max_num_steps), push_link, bool(compiled))
     if key not in _INTEGRATORS:
-        _INTEGRATORS[key] = Integrator(model, tuple(force_points), rtol, atol, max_num_steps, push_link)
+        _INTEGRATORS[key] = Integrator(model, tuple(force_points), rtol, atol, max_num_steps, push_link, compiled)
     return _INTEGRATORS[key]
 
 

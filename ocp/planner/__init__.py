@@ -6,8 +6,16 @@ still, joined by short optimal motions, whose cheapest routes start the whole ta
 - :mod:`ocp.planner.search`: ``plan(task, start, goal, budget=...)``, the any-time search.
 """
 
-from ocp.planner.search import plan
-from ocp.planner.roadmap import Roadmap
-from ocp.planner.statics import Statics
+import importlib
+
+# Loaded on first use (PEP 562): the CLI reads a default from one module without the others.
+_NAMES = {"plan": "ocp.planner.search", "Roadmap": "ocp.planner.roadmap", "Statics": "ocp.planner.statics"}
+
+
+def __getattr__(name: str):
+    if name in _NAMES:
+        return getattr(importlib.import_module(_NAMES[name]), name)
+    raise AttributeError(f"module 'ocp.planner' has no attribute {name!r}")
+
 
 __all__ = ["Roadmap", "Statics", "plan"]

@@ -48,8 +48,9 @@ def resolve(spec, backend: str = robot.DEFAULT_BACKEND, model: robot.Model | Non
     spec
         An :class:`ocp.Task` (on ``model``, else the humanoid of ``backend``), a built-in task's
         name (:data:`ocp.humanoid.TASK_NAMES`: the task of :func:`ocp.humanoid.humanoid_task` on
-        ``model``, else the humanoid of ``backend``, its postures searched on that model) or the path of a ``.toml`` task file (its
-        Task and robot, :func:`ocp.task_file.load`; ``backend`` must be pinocchio).
+        ``model``, else the humanoid of ``backend``, its postures searched on that model) or the
+        path of a ``.toml`` task file (its Task and robot, :func:`ocp.task_file.load`; ``backend``
+        must be pinocchio).
     """
     what = kind(spec)
     if what == "file":

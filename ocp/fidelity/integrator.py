@@ -47,7 +47,7 @@ class Integrator:
         rhs = ca.vertcat(v, model.forward_dynamics(q, v, tau))
         self.ode = ca.Function("fidelity_ode", [s, x, p], [dt * rhs], ["s", "x", "p"], ["ode"])
         # CVODES evaluates the ODE and its Jacobian thousands of times per interval: compiled, they
-        # cost a third of casadi's virtual machine (ocp.codegen caches the library on disk).
+        # take about half the time of casadi's virtual machine (ocp.codegen caches the library on disk).
         none = ca.SX(0, 1)
         dae = ca.Function("fidelity_dae", [s, x, ca.SX.sym("z", 0), p, ca.SX.sym("u", 0)],
                           [dt * rhs, none, none, none], ca.dyn_in(), ca.dyn_out())

@@ -43,6 +43,7 @@ from ocp import fidelity
 from ocp.formulation import contact_points
 from ocp.humanoid import TASK_NAMES, humanoid_task
 from ocp.problem import Problem
+from ocp.strategies.coarse import scheme_start
 from ocp.strategies.refine import refine
 from ocp.transcriptions import MultipleShooting
 from ocp.transcriptions.multiple_shooting import MAX_STEP
@@ -81,10 +82,12 @@ def stiffest(model, result) -> float:
 
 
 def measured(problem, model, repeats: int):
-    """The last Result of ``repeats`` solves, with its fidelity check, and the median Ipopt time."""
+    """The last Result of ``repeats`` solves as ``ocp.solve`` makes them (multiple shooting: its
+    dynamic phase from the midpoint rule's, ``scheme_start``), with its fidelity check, and the
+    median Ipopt time of all phases."""
     times = []
     for _ in range(repeats):
-        result = problem.solve()
+        result = scheme_start(problem) if getattr(problem.scheme, "dynamic_start_scheme", None) else problem.solve()
         times.append(result.solve_time)
     result.validation["fidelity"] = fidelity.check(result, model, open_loop=False)
     return result, statistics.median(times)
@@ -179,8 +182,9 @@ def write(args, lines: list[str]) -> None:
         "## The thesis's claim: collocation five times faster than multiple shooting",
         "",
         f"Rows from {command} on {date.today()}; {machine()}.",
-        "Pinocchio backend, PS+D, augmented contacts, minimal, N = 100 (the multiple shooting's pseudo-static "
-        "phase is the midpoint rule's). |lambda|: the largest eigenvalue modulus of d(v, a)/d(q, v) with the "
+        "Pinocchio backend, PS+D, augmented contacts, minimal, N = 100 (multiple shooting as `ocp.solve` runs it: "
+        "the midpoint rule's PS+D first, its dynamic phase started from that solution, the three phases' "
+        "iterations and time counted). |lambda|: the largest eigenvalue modulus of d(v, a)/d(q, v) with the "
         "contact law's forces along the midpoint solution; the explicit RK4 is stable for steps under "
         "2.785 / |lambda|. Each cell: iterations / Ipopt time of both phases / largest interval re-integration "
         f"error (mrad, CVODES). Midpoint and Hermite-Simpson: median time of {args.repeats}; refined: every "

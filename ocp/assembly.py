@@ -168,8 +168,9 @@ class ImplicitStage(Stage):
 
     The partial derivatives are SX Functions (what is compiled, :meth:`functions`); the linear
     algebra that combines them is done numerically by :meth:`solving`, which wraps them, compiled
-    or not, into the Functions of (z, p, d) that :class:`BlockNLP` maps: casadi's ``newton``
-    rootfinder (with its line search) started at ``guess``, then the derivatives at its solution.
+    or not, into the Functions :class:`BlockNLP` maps: the unknowns k of (z, p, d) by casadi's
+    ``newton`` rootfinder (with its line search) started at ``guess``, and the derivatives at k.
+    BlockNLP solves for k once per point of Ipopt's and reads it in every Function there.
 
     Attributes
     ----------
@@ -221,8 +222,11 @@ class ImplicitStage(Stage):
         }
 
     def solving(self, functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
-        """eval, grad, jac and hess of (z, p, d, ...) from :meth:`functions` (compiled or not)."""
-        z, p, d, k = self._solution(functions)
+        """From :meth:`functions` (compiled or not): ``unknowns``, (z, p, d) -> k by Newton's method,
+        and eval, grad, jac and hess of (k, z, p, d, ...) at that k. :class:`BlockNLP` solves for k
+        once per point and hands it to the others (each solve is most of their cost)."""
+        z, p, d, k_solved = self._solution(functions)
+        k = ca.MX.sym("k", self.k.sparsity())
         lam, sigma = ca.MX.sym("lam", self.lam.sparsity()), ca.MX.sym("sigma")
         first = dict(zip(functions["first"].name_out(), functions["first"].call([k, z, p, d])))
         r_k = ca.densify(first["r_k"])
@@ -233,13 +237,14 @@ class ImplicitStage(Stage):
         S = ca.vertcat(dk, ca.MX.eye(self.z.numel()))
         hess = ca.mtimes([S.T, functions["second"](k, z, p, d, lam, sigma, mu), S])
         g, c = functions["eval"](k, z, p, d)
-        name, zpd = self.name, ["z", "p", "d"]
+        name, kzpd = self.name, ["k", "z", "p", "d"]
         return {
-            "eval": ca.Function(f"{name}_eval", [z, p, d], [g, c], zpd, ["g", "c"]),
-            "grad": ca.Function(f"{name}_grad", [z, p, d], [grad], zpd, ["grad"]),
-            "jac": ca.Function(f"{name}_jac", [z, p, d], [_entries(jac, self.jac.sparsity())], zpd, ["jac"]),
-            "hess": ca.Function(f"{name}_hess", [z, p, d, lam, sigma], [_entries(hess, self.hess.sparsity())],
-                                zpd + ["lam", "sigma"], ["hess"]),
+            "unknowns": ca.Function(f"{name}_unknowns", [z, p, d], [k_solved], ["z", "p", "d"], ["k"]),
+            "eval": ca.Function(f"{name}_eval", [k, z, p, d], [g, c], kzpd, ["g", "c"]),
+            "grad": ca.Function(f"{name}_grad", [k, z, p, d], [grad], kzpd, ["grad"]),
+            "jac": ca.Function(f"{name}_jac", [k, z, p, d], [_entries(jac, self.jac.sparsity())], kzpd, ["jac"]),
+            "hess": ca.Function(f"{name}_hess", [k, z, p, d, lam, sigma], [_entries(hess, self.hess.sparsity())],
+                                kzpd + ["lam", "sigma"], ["hess"]),
         }
 
     def readout(self, names=None) -> ca.Function:
@@ -260,6 +265,54 @@ class ImplicitStage(Stage):
         k = newton(functions["guess"](z, p, d), zpd)
         solved = ca.norm_inf(functions["residual"](k, zpd)) <= UNSOLVED  # False for NaN too
         return z, p, d, ca.if_else(solved, k, ca.DM.nan(k.sparsity()), True)
+
+
+class _Remembered(ca.Callback):
+    """``function`` of (Z, P, D), remembering its last inputs and outputs: Ipopt evaluates f, g,
+    their derivatives and the Hessian at one point in turn, each reading an implicit stage's
+    unknowns, which are then solved for once instead of five times. Its result is the function's
+    own: the same Newton iterations from the same guess."""
+
+    def __init__(self, name: str, function: ca.Function):
+        ca.Callback.__init__(self)
+        self.function, self.last = function, None
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return self.function.n_in()
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return self.function.sparsity_in(i)
+
+    def get_sparsity_out(self, i):
+        return self.function.sparsity_out(0)
+
+    def eval(self, arg):
+        key = b"".join(np.asarray(a).tobytes() for a in arg)
+        if self.last is None or self.last[0] != key:
+            self.last = (key, self.function(*arg))
+        return [self.last[1]]
+
+    # Its derivatives are the function's own (nlpsol builds some when it is constructed).
+    def has_forward(self, nfwd):
+        return True
+
+    def get_forward(self, nfwd, name, inames, onames, opts):
+        return _renamed(self.function.forward(nfwd), name, inames, onames, opts)
+
+    def has_reverse(self, nadj):
+        return True
+
+    def get_reverse(self, nadj, name, inames, onames, opts):
+        return _renamed(self.function.reverse(nadj), name, inames, onames, opts)
+
+
+def _renamed(function: ca.Function, name, inames, onames, opts) -> ca.Function:
+    args = function.mx_in()
+    return ca.Function(name, args, function.call(args), inames, onames, opts)
 
 
 def _entries(matrix: ca.MX, sparsity: ca.Sparsity) -> ca.MX:
@@ -334,6 +387,7 @@ class BlockNLP:
         p_all = ca.MX.sym("p", self.n_parameters)
         p = p_all[:n_parameters]
         self.functions = {s.name: s.solving((functions or {}).get(s.name) or s.functions()) for s in stages}
+        self._remembered = []
         mapping = ("thread", parallel) if parallel > 1 else ("serial",)
         lam_f = ca.MX.sym("lam_f")
         n_rows = int(sum(s.g.numel() * s.count for s in stages))
@@ -378,31 +432,36 @@ class BlockNLP:
             Z = x[stage.index.T.ravel().tolist()]
             Z = ca.reshape(Z, stage.index.shape[0], K)
             P, D = ca.repmat(p, 1, K), ca.DM(stage.data)
-            g_k, c_k = fn["eval"].map(K, *mapping)(Z, P, D)
+            # An implicit stage's hidden unknowns: solved once per point, read by every Function below.
+            hidden = _Remembered(f"{stage.name}_unknowns", fn["unknowns"].map(K, *mapping)) if "unknowns" in fn else None
+            self._remembered.append(hidden)  # a Callback must outlive the Functions that call it
+            lead = [hidden(Z, P, D)] if hidden else []
+            g_k, c_k = fn["eval"].map(K, *mapping)(*lead, Z, P, D)
             f += ca.sum2(c_k)
             g_parts.append(ca.vec(g_k))
             lbg.append(stage.lbg.T.ravel())
             ubg.append(stage.ubg.T.ravel())
             # Gradient: every piece adds into its variables.
-            grad_vals.append(ca.vec(fn["grad"].map(K, *mapping)(Z, P, D)))
+            grad_vals.append(ca.vec(fn["grad"].map(K, *mapping)(*lead, Z, P, D)))
             grad_idx.append(stage.index.T.ravel())
             for j in range(self.budget_rows):
                 Pj = ca.repmat(with_weights(W[j]), 1, K)
-                budget_c[j] += ca.sum2(fn["eval"].map(K, *mapping)(Z, Pj, D)[1])
-                budget_grad[j].append(ca.vec(fn["grad"].map(K, *mapping)(Z, Pj, D)))
+                lead_j = [hidden(Z, Pj, D)] if hidden else []
+                budget_c[j] += ca.sum2(fn["eval"].map(K, *mapping)(*lead_j, Z, Pj, D)[1])
+                budget_grad[j].append(ca.vec(fn["grad"].map(K, *mapping)(*lead_j, Z, Pj, D)))
             # Jacobian: local rows are offset by the piece's position in g.
             jr, jc = (np.asarray(t, dtype=np.int64) for t in stage.jac.sparsity().get_triplet())
             pieces = np.arange(K)
             jac_rows.append(place[(row + pieces[:, None] * ng + jr[None, :]).ravel()])
             jac_cols.append(stage.index[jc, :].T.ravel())
-            jac_vals.append(ca.vec(fn["jac"].map(K, *mapping)(Z, P, D)))
+            jac_vals.append(ca.vec(fn["jac"].map(K, *mapping)(*lead, Z, P, D)))
             # Hessian: local upper triangle to global upper triangle; shared entries add up.
             hr, hc = (np.asarray(t, dtype=np.int64) for t in stage.hess.sparsity().get_triplet())
             a, b = stage.index[hr, :].T.ravel(), stage.index[hc, :].T.ravel()
             hess_rows.append(np.minimum(a, b))
             hess_cols.append(np.maximum(a, b))
             LAM = ca.reshape(lam_stage[row:row + ng * K], ng, K)
-            hess_vals.append(ca.vec(fn["hess"].map(K, *mapping)(Z, ca.repmat(p_hess, 1, K), D, LAM,
+            hess_vals.append(ca.vec(fn["hess"].map(K, *mapping)(*lead, Z, ca.repmat(p_hess, 1, K), D, LAM,
                                                                  ca.repmat(sigma, 1, K))))
             row += ng * K
         self.n_stage_rows = row

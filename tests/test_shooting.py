@@ -148,6 +148,11 @@ def _dense(sparsity, nonzeros):
     return np.array(ca.densify(ca.DM(sparsity, np.asarray(nonzeros).ravel())))
 
 
+def _at(fns, name, z, p, d, *rest):
+    """An implicit stage's Function ``name`` at z: its unknowns solved first, as BlockNLP does."""
+    return fns[name](fns["unknowns"](z, p, d), z, p, d, *rest)
+
+
 def test_radau_derivatives_match_finite_differences(models, rng):
     """The implicit function theorem's gradient, Jacobian and Lagrangian Hessian of a humanoid
     interval (two steps, the stiff contact law on the hand) against central differences of the
@@ -166,12 +171,12 @@ def test_radau_derivatives_match_finite_differences(models, rng):
     lam, sigma = rng.standard_normal(stage.g.numel()), 0.7
 
     def values(x):
-        g, c = fns["eval"](x, p, d)
+        g, c = _at(fns, "eval", x, p, d)
         return np.array(g).ravel(), float(c)
 
     def lagrangian_gradient(x):
-        grad = np.array(fns["grad"](x, p, d)).ravel()
-        return sigma * grad + _dense(stage.jac.sparsity(), fns["jac"](x, p, d)).T @ lam
+        grad = np.array(_at(fns, "grad", x, p, d)).ravel()
+        return sigma * grad + _dense(stage.jac.sparsity(), _at(fns, "jac", x, p, d)).T @ lam
 
     eps = 1e-6 * np.maximum(1.0, np.abs(z))
     fd_jac, fd_grad, fd_hess = (np.zeros((stage.g.numel(), z.size)), np.zeros(z.size), np.zeros((z.size, z.size)))
@@ -181,9 +186,9 @@ def test_radau_derivatives_match_finite_differences(models, rng):
         (gp, cp), (gm, cm) = values(z + e), values(z - e)
         fd_jac[:, i], fd_grad[i] = (gp - gm) / (2 * eps[i]), (cp - cm) / (2 * eps[i])
         fd_hess[:, i] = (lagrangian_gradient(z + e) - lagrangian_gradient(z - e)) / (2 * eps[i])
-    jac = _dense(stage.jac.sparsity(), fns["jac"](z, p, d))
-    grad = np.array(fns["grad"](z, p, d)).ravel()
-    hess = _dense(stage.hess.sparsity(), fns["hess"](z, p, d, lam, sigma))
+    jac = _dense(stage.jac.sparsity(), _at(fns, "jac", z, p, d))
+    grad = np.array(_at(fns, "grad", z, p, d)).ravel()
+    hess = _dense(stage.hess.sparsity(), _at(fns, "hess", z, p, d, lam, sigma))
     np.testing.assert_allclose(jac, fd_jac, rtol=1e-5, atol=1e-5 * np.abs(jac).max())
     np.testing.assert_allclose(grad, fd_grad, rtol=1e-5, atol=1e-5 * np.abs(grad).max())
     np.testing.assert_allclose(hess, np.triu(fd_hess), rtol=1e-4, atol=1e-5 * np.abs(hess).max())
@@ -197,12 +202,65 @@ def test_an_interval_whose_stages_newton_cannot_solve_is_nan_not_an_error(models
     fns = stage.solving(stage.functions())
     z = np.zeros(stage.z.numel())
     z[:5] = z[5:10] = np.asarray(task.start)
-    g, _ = fns["eval"](z, p, [0.0, 1.0])
+    g, _ = _at(fns, "eval", z, p, [0.0, 1.0])
     assert np.isfinite(np.array(g)).all()  # at rest: solved
     z[20:25] = 1e9  # torques no step of a second survives
-    g, c = fns["eval"](z, p, [0.0, 1.0])
+    g, c = _at(fns, "eval", z, p, [0.0, 1.0])
     assert np.isnan(np.array(g)[:10]).all() and np.isnan(float(c))  # the continuity rows read the stages
     assert "Input 0" not in capfd.readouterr().err
+
+
+def test_the_nlp_solves_for_an_implicit_stages_unknowns_once_per_point(pendulum, rng):
+    """Ipopt evaluates f, g, their derivatives and the Hessian at one point in turn: the stages'
+    Newton solve runs once there (and again at a new point), and every value is the one a fresh
+    solve gives."""
+    model, task = pendulum
+    problem = Problem(task, model=model, transcription=MultipleShooting(substeps=1, integrator="radau"),
+                      compiled=False)
+    nlp = problem.nlp(pseudo_static=False)
+    block = nlp.block
+    remembered = next(r for r in block._remembered if r is not None)
+    calls = []
+    solve = remembered.function
+    remembered.function = lambda *args: calls.append(1) or solve(*args)
+    p = problem.numbers()["p"]
+    x = problem.initial_point() + 0.01 * rng.standard_normal(nlp.layout.n_variables)
+    lam_g = rng.standard_normal(block.ng)
+    fns = block.options
+
+    def everything(x):
+        return [np.array(v) for v in (*fns["grad_f"](x, p), *fns["jac_g"](x, p), fns["hess_lag"](x, p, 1.0, lam_g))]
+
+    first = everything(x)
+    assert len(calls) == 1
+    assert all(np.array_equal(a, b) for a, b in zip(everything(x), first)) and len(calls) == 1
+    moved = x + 1e-3
+    other = everything(moved)
+    assert len(calls) == 2 and not np.array_equal(other[1], first[1])
+    remembered.last = None  # forgotten: solved afresh, the same numbers
+    assert all(np.array_equal(a, b) for a, b in zip(everything(moved), other)) and len(calls) == 3
+
+
+@pytest.mark.solve
+def test_ocp_solve_starts_the_shooting_from_the_midpoint_rules_solution(pendulum):
+    """Its dynamic phase starts from the midpoint rule's dynamic solution, whose phases lead the
+    Result's; without the start (start_scheme=None) the same optimum, from the linear guess."""
+    import ocp
+
+    model, task = pendulum
+    scheme = MultipleShooting(integrator="radau")
+    started = ocp.solve(task, model=model, transcription=scheme, pseudo_static=False, fidelity=False)
+    assert started.success and started.options["scheme_start"] == "midpoint"
+    assert [ph.name for ph in started.phases] == ["midpoint_dynamic", "dynamic"]
+    midpoint = Problem(task, model).solve(pseudo_static=False)
+    assert started.phases[0].iterations == midpoint.phases[0].iterations
+    plain = ocp.solve(task, model=model, transcription=scheme, pseudo_static=False, fidelity=False, start_scheme=None)
+    assert [ph.name for ph in plain.phases] == ["dynamic"] and "scheme_start" not in plain.options
+    assert plain.success and started.total_cost == pytest.approx(plain.total_cost, rel=1e-6)
+    with pytest.raises(ValueError, match="start_scheme"):
+        ocp.solve(task, model=model, transcription=scheme, pseudo_static=False, start_scheme="midpoint", coarse=10)
+    with pytest.raises(ValueError, match="names no scheme"):
+        ocp.strategies.coarse.scheme_start(Problem(task, model), pseudo_static=False)
 
 
 @pytest.mark.solve

@@ -17,6 +17,15 @@ from ocp.transcriptions.multiple_shooting import MAX_STEP
 from robot import BACKENDS, DEFAULT_BACKEND
 
 
+def _start_scheme(text: str):
+    """--start-scheme: a scheme's name, auto, or none."""
+    if text in ("auto", "none"):
+        return None if text == "none" else text
+    if text not in TRANSCRIPTIONS:
+        raise argparse.ArgumentTypeError(f"unknown scheme {text!r}; choose auto, none or one of {', '.join(TRANSCRIPTIONS)}")
+    return text
+
+
 def add_parser(sub) -> None:
     from ocp.strategies import one_call
 
@@ -65,6 +74,10 @@ def add_parser(sub) -> None:
     solve.add_argument("--coarse", type=_coarse, default=defaults["coarse"], metavar="N",
                        help="solve on N intervals first and start the full dynamics from it; none: never "
                             f"(default {defaults['coarse']}: a tenth of the intervals on a long grid, see ocp.solve)")
+    solve.add_argument("--start-scheme", type=_start_scheme, default=defaults["start_scheme"], metavar="SCHEME",
+                       help="solve with SCHEME first (PS+D) and start the full dynamics from it; none: never "
+                            f"(default {defaults['start_scheme']}: the midpoint rule for multiple_shooting, see "
+                            "ocp.solve)")
     solve.add_argument("--no-fidelity", dest="fidelity", action="store_false",
                        help="skip re-integrating the intervals with CVODES")
     verbosity = solve.add_mutually_exclusive_group()
@@ -106,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
             pseudo_static=pseudo_static, N=args.N, T=args.T, verbose=verbose,
             warm_start=args.warm_start, compiled=not args.no_compile, transcription=scheme,
             refine=args.refine, max_intervals=args.max_intervals, fidelity=args.fidelity, coarse=args.coarse,
+            start_scheme=args.start_scheme,
             solver=args.solver,
         )
         catalog.remember(result, args.task)  # `getup check` and `plot` rebuild a task file's robot from it

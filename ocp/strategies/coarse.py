@@ -1,6 +1,12 @@
-"""A coarse grid first: solve the task on fewer intervals, then start the full grid from it.
+"""A cheaper problem first: the task on a coarse grid, or with a cheaper scheme, then the full
+problem started from its solution.
 
-On long grids the pseudo-static phase from the linear guess diverges (N = 2000; N = 1000
+:func:`coarse_start` solves on fewer intervals first. :func:`scheme_start` solves with another
+scheme first: multiple shooting's dynamic phase starts from the midpoint rule's dynamic solution
+(``dynamic_start_scheme``) rather than from its pseudo-static one: a motion of nearly the same
+dynamics, from which the Radau IIA intervals take far fewer iterations (benchmarks/shooting.py).
+
+Coarse grids: on long grids the pseudo-static phase from the linear guess diverges (N = 2000; N = 1000
 converges), so ``ocp.solve`` starts grids of more than :data:`ocp.problem.LONG_GRID` intervals
 from a coarse solve on a tenth of them. There the full dynamics take the coarse motion and
 torques only (:data:`FROM_COARSE`), their contact forces from the contact law along that motion:
@@ -32,6 +38,30 @@ def auto_intervals(problem: Problem) -> int | None:
     return task.N // 10 if task.grid is None and task.N > LONG_GRID else None
 
 
+def scheme_start(problem: Problem, scheme=None, values: Values | None = None, boundary: Boundary | None = None,
+                 pseudo_static: bool = True) -> Result:
+    """Solve ``problem``'s task with ``scheme`` (PS+D or D as ``pseudo_static`` says; None: the
+    scheme's ``dynamic_start_scheme``), then ``problem`` (D) from its motion and torques.
+
+    Its phases lead the Result's phases (named ``<scheme>_...``); ``options["scheme_start"]`` is
+    its name. A failed first solve is the answer, never a start.
+    """
+    scheme = getattr(problem.scheme, "dynamic_start_scheme", None) if scheme is None else scheme
+    if scheme is None:
+        raise ValueError(f"the {problem.scheme.name} scheme names no scheme to start its dynamic phase from: "
+                         "give one")
+    cheap = problem.for_task(problem.task, transcription=scheme)
+    first = cheap.solve(values, boundary, pseudo_static=pseudo_static)
+    if not first.success:
+        return first
+    guess = Guess(blocks={name: getattr(first, name) for name in FROM_COARSE})
+    result = problem.solve(values, boundary, guess, pseudo_static=False)
+    name = cheap.scheme.name
+    result.phases[:0] = [replace(ph, name=f"{name}_{ph.name}") for ph in first.phases]
+    result.options["scheme_start"] = name
+    return result
+
+
 def coarse_start(problem: Problem, intervals: int, values: Values | None = None, boundary: Boundary | None = None,
                  pseudo_static: bool = True) -> Result:
     """Solve ``problem``'s task on ``intervals`` uniform intervals (PS+D or D as
@@ -60,4 +90,4 @@ def coarse_start(problem: Problem, intervals: int, values: Values | None = None,
     return result
 
 
-__all__ = ["FROM_COARSE", "auto_intervals", "coarse_start"]
+__all__ = ["FROM_COARSE", "auto_intervals", "coarse_start", "scheme_start"]

@@ -7,7 +7,7 @@ from ocp import fidelity as checking
 from ocp.inputs import Values
 from ocp.problem import Problem
 from ocp.result import Result
-from ocp.strategies.coarse import auto_intervals, coarse_start
+from ocp.strategies.coarse import auto_intervals, coarse_start, scheme_start
 from ocp.strategies.refine import refine as refined
 from ocp.tasks import Task
 
@@ -35,6 +35,7 @@ def solve(
     refine: float | None = None,
     max_intervals: int = 1000,
     coarse: int | str | None = "auto",
+    start_scheme: str | None = "auto",
     **task_changes,
 ) -> Result:
     """Solve ``task`` and return a Result: the common case in one call.
@@ -49,6 +50,10 @@ def solve(
     - ``coarse``: intervals of a coarse grid solved first (:func:`ocp.strategies.coarse.coarse_start`);
       "auto" (default): N // 10 on a uniform grid of more than :data:`ocp.problem.LONG_GRID`
       intervals unless ``refine`` or ``warm_start`` is given; None: none.
+    - ``start_scheme``: a scheme whose solution (PS+D or D as ``pseudo_static`` says) starts
+      the dynamic phase (:func:`ocp.strategies.coarse.scheme_start`); "auto" (default): the
+      scheme's ``dynamic_start_scheme`` (multiple shooting's: the midpoint rule) unless
+      ``coarse``, ``refine`` or ``warm_start`` is given; None: none.
     - ``refine``: refine the grid until every interval re-integrates within this many radians,
       on at most ``max_intervals`` (:func:`ocp.strategies.refine.refine`).
     - ``fidelity``: re-integrate the intervals with CVODES (:func:`ocp.fidelity.check`) into
@@ -71,11 +76,19 @@ def solve(
         coarse = None if refine is not None or warm_start else auto_intervals(problem)
     if coarse is not None and (refine is not None or warm_start):
         raise ValueError("coarse starts the full dynamics from a coarse solve: it takes neither refine nor warm_start")
+    if start_scheme == "auto":
+        start_scheme = (None if coarse is not None or refine is not None or warm_start
+                        else getattr(problem.scheme, "dynamic_start_scheme", None))
+    if start_scheme is not None and (coarse is not None or refine is not None or warm_start):
+        raise ValueError("start_scheme starts the full dynamics from another scheme's solve: it takes neither "
+                         "coarse, refine nor warm_start")
     if refine is not None:
         result = refined(problem, refine, values, pseudo_static=pseudo_static, warm_start=warm_start,
                          max_intervals=max_intervals, log=print if verbose else None)
     elif coarse is not None:
         result = coarse_start(problem, coarse, values, pseudo_static=pseudo_static)
+    elif start_scheme is not None:
+        result = scheme_start(problem, start_scheme, values, pseudo_static=pseudo_static)
     else:
         result = problem.solve(values, pseudo_static=pseudo_static, warm_start=warm_start)
     if fidelity and refine is None:  # refinement checked its last round already

@@ -127,6 +127,9 @@ class MultipleShooting:
     name = "multiple_shooting"
     parameters = {"dt": 1}
     pseudo_static_scheme = "midpoint"
+    #: ``ocp.solve`` starts the dynamic phase from this scheme's dynamic solution (its pseudo-static
+    #: phase too): far fewer iterations than from the pseudo-static one (ocp.strategies.coarse).
+    dynamic_start_scheme = "midpoint"
     #: Where an RK4 interval's graph calls Functions instead of inlining them: "substep" (one call
     #: per ERK4 step), "point" (per dynamics evaluation) or "inline" (one flat graph).
     calls = "substep"

@@ -249,12 +249,14 @@ class Problem:
             raise ValueError("FATROP takes no budget rows (they sum over every stage): use solver='ipopt'")
         self.solver, self.fatrop = solver, check_fatrop(fatrop or {})
 
-    def for_task(self, task: Task, transcription=None) -> "Problem":
+    def for_task(self, task: Task, transcription=None, ipopt: dict | None = None) -> "Problem":
         """A Problem of the same kind (model, scheme, formulation, settings) on another task, e.g.
-        another grid (the coarse start, mesh refinement), or with another ``transcription``."""
+        another grid (the coarse start, mesh refinement), or with another ``transcription``, or
+        with more ``ipopt`` options."""
         scheme = self.scheme if transcription is None else transcription
         return Problem(task, self.model, transcription=scheme, contacts=self.contacts, inactive=self.inactive,
-                       compiled=self.compiled, parallel=self.parallel, ipopt=self.ipopt, verbose=self.verbose,
+                       compiled=self.compiled, parallel=self.parallel, ipopt={**self.ipopt, **(ipopt or {})},
+                       verbose=self.verbose,
                        budget_rows=self.budget_rows, solver=self.solver, fatrop=self.fatrop)
 
     def layout(self) -> Layout:

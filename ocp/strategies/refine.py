@@ -22,6 +22,10 @@ from ocp.problem import Problem
 from ocp.result import Result
 
 ORDER = 3  # the local error of one midpoint step falls like h^3
+#: Ipopt's push of the start into its bounds, on the finer grids: a solution sampled onto them
+#: has joints on their limits, and the default push (1e-2 of the bound) moved an elbow on its
+#: limit of 2 pi by 0.06 rad, where multiple shooting's stages had no solution (NaN at the start).
+START_PUSH = {"bound_push": 1e-6, "bound_frac": 1e-6}
 
 
 def split(nodes: np.ndarray, errors: np.ndarray, tol: float, most: int = 4) -> np.ndarray:
@@ -93,7 +97,8 @@ def refine(problem: Problem, tol: float, values: Values | None = None, boundary:
             break
         task = task.with_options(N=len(nodes) - 1, grid=tuple(nodes))
         # the solved task carries the values: the finer grid's Problem takes them as its own
-        result = problem.for_task(task).solve(guess=Guess(blocks=resampled(result, task)), pseudo_static=False)
+        result = problem.for_task(task, ipopt=START_PUSH).solve(guess=Guess(blocks=resampled(result, task)),
+                                                                pseudo_static=False)
     result.validation["fidelity"] = report
     result.validation["refinement"] = {"tol": tol, "reached": reason is None, "reason": reason, "rounds": rounds}
     if reason is not None:

@@ -7,7 +7,7 @@ import pytest
 
 from ocp.humanoid import humanoid_task
 from ocp.problem import Problem
-from ocp.strategies.refine import refine, split
+from ocp.strategies.refine import START_PUSH, refine, split
 
 
 def test_split_cuts_only_the_intervals_above_the_tolerance():
@@ -48,6 +48,8 @@ def test_refinement_reaches_its_tolerance_and_reports_each_round(models):
     assert result.definition.grid is not None and result.q.shape[0] == result.definition.N + 1 > 41
     np.testing.assert_allclose(result.t, result.definition.T * np.array(result.definition.grid))
     np.testing.assert_allclose(result.q[[0, -1]], [task.start, task.goal], atol=1e-7)
+    # the finer grid started where the coarse solution was: Ipopt pushed it off its bounds by 1e-6 only
+    assert {k: result.options["ipopt"][k] for k in START_PUSH} == START_PUSH
 
 
 @pytest.mark.solve

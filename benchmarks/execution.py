@@ -1,11 +1,12 @@
 """The four reference motions executed in MuJoCo with real feet: open loop, feedback on the plan,
 re-planned (RTI); and a static posture's contact forces against the plan's contact law.
 
-    python benchmarks/execution.py [--tasks NAME ...] [--margin M] [--plans DIR]
+    python benchmarks/execution.py [--tasks NAME ...] [--margin M] [--friction MU] [--modes ...] [--plans DIR]
 
 Each task is planned at N = 200 (the closed loop's 25 ms period) with the feet's centre of
-pressure ``--margin`` m inside the sole (0.02 by default; 0 is the thesis's foot constraint),
-then run on MuJoCo over T + 1 s. Prints the tables and writes them as BENCHMARKS.md's section
+pressure ``--margin`` m inside the sole (0.02 by default; 0 is the thesis's foot constraint)
+and, with ``--friction``, the ankle's force within a friction coefficient below the floor's (a
+friction margin), then run on MuJoCo over T + 1 s. Prints the tables and writes them as BENCHMARKS.md's section
 "execution".
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import replace
 import sys
 import time
 from pathlib import Path
@@ -23,7 +25,7 @@ import robot
 from ocp import mpc, strategies
 from ocp.engines.execute import Hold, execute
 from ocp.engines.mujoco import FOOT_MARGIN, MujocoPlant
-from ocp.humanoid.tasks import TASK_NAMES, humanoid_task, with_foot_margin
+from ocp.humanoid.tasks import TASK_NAMES, FootConstraint, humanoid_task, with_foot_margin
 from ocp.result import Result
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -68,6 +70,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=list(TASK_NAMES), choices=TASK_NAMES)
     parser.add_argument("--margin", type=float, default=FOOT_MARGIN)
+    parser.add_argument("--friction", type=float, default=None,
+                        help="the planned foot's friction coefficient (default: the floor's, the thesis's mu)")
     parser.add_argument("--modes", nargs="+", default=["open_loop", "feedback", "rti"])
     parser.add_argument("--plans", type=Path, default=None,
                         help="a folder to keep the plans in and take them from on the next run")
@@ -77,7 +81,8 @@ def main() -> None:
     print("\n".join(static), flush=True)
     lines = [f"## Plans executed in MuJoCo with real feet (`python benchmarks/execution.py`, {time.strftime('%Y-%m-%d')})",
              "", f"{machine()}. Each task planned at N = 200 with the feet's centre of pressure {args.margin:g} m "
-             "inside the sole, run on MuJoCo (a foot free in the plane) over T + 1 s: the plan's torques (open "
+             "inside the sole" + (f" and the ankle's force within a friction coefficient of {args.friction:g} (the "
+                                  "floor's: 1)" if args.friction is not None else "") + ", run on MuJoCo (a foot free in the plane) over T + 1 s: the plan's torques (open "
              "loop), plus a PD on the plan (feedback), re-planned every 25 ms from MuJoCo's joints by one SQP step "
              "on the whole sole (rti; a failed QP takes the fallbacks of `getup mpc`, the shifted previous plan "
              "last). A run reaches the goal with every joint within 2 deg, rates under 0.05 rad/s, the "
@@ -90,7 +95,10 @@ def main() -> None:
     for name in args.tasks:
         base = humanoid_task(name).with_options(N=200)
         task = with_foot_margin(base, args.margin)
-        kept = args.plans / f"{name}_margin_{args.margin:g}" if args.plans else None
+        if args.friction is not None:
+            task = replace(task, constraints=tuple(replace(c, foot=replace(c.foot, mu=args.friction))
+                                                   if isinstance(c, FootConstraint) else c for c in task.constraints))
+        kept = args.plans / f"{name}_margin_{args.margin:g}_mu_{args.friction}" if args.plans else None
         if kept and (kept / "result.json").is_file() and Result.load(kept).definition == task:
             plan = Result.load(kept)
         else:
@@ -116,6 +124,7 @@ def main() -> None:
     print(text)
     # the default margin's run is the section the README quotes; any other margin's is a section of its own
     name = "execution" if args.margin == FOOT_MARGIN else f"execution-margin-{args.margin:g}"
+    name += "" if args.friction is None else f"-friction-{args.friction:g}"
     print(f"wrote {write_section(name, text)}")
 
 

@@ -433,7 +433,8 @@ class BlockNLP:
             Z = ca.reshape(Z, stage.index.shape[0], K)
             P, D = ca.repmat(p, 1, K), ca.DM(stage.data)
             # An implicit stage's hidden unknowns: solved once per point, read by every Function below.
-            hidden = _Remembered(f"{stage.name}_unknowns", fn["unknowns"].map(K, *mapping)) if "unknowns" in fn else None
+            hidden = (_Remembered(f"{stage.name}_unknowns", fn["unknowns"].map(K, *mapping)) if "unknowns" in fn
+                      else None)
             self._remembered.append(hidden)  # a Callback must outlive the Functions that call it
             lead = [hidden(Z, P, D)] if hidden else []
             g_k, c_k = fn["eval"].map(K, *mapping)(*lead, Z, P, D)

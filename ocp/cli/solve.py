@@ -22,7 +22,8 @@ def _start_scheme(text: str):
     if text in ("auto", "none"):
         return None if text == "none" else text
     if text not in TRANSCRIPTIONS:
-        raise argparse.ArgumentTypeError(f"unknown scheme {text!r}; choose auto, none or one of {', '.join(TRANSCRIPTIONS)}")
+        raise argparse.ArgumentTypeError(f"unknown scheme {text!r}; choose auto, none or one of "
+                                         f"{', '.join(TRANSCRIPTIONS)}")
     return text
 
 

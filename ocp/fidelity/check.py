@@ -238,7 +238,8 @@ def summary(report: dict) -> str:
             f"{report['p90_velocity_error']:.3g}); worst interval {w['index']} at {w['time']:.2f} s")
     if report["settings"].get("open_loop", True):
         threshold = report["settings"]["drift_threshold"]
-        text += f"; open loop: {f'within {threshold:g} rad of the plan' if drift is None else f'leaves the plan at {drift:.2f} s'}"
+        left = f"within {threshold:g} rad of the plan" if drift is None else f"leaves the plan at {drift:.2f} s"
+        text += f"; open loop: {left}"
         lost = report.get("lost_time")
         text += (f", {report['open_loop_final_angle_error']:.3g} rad off at the end" if lost is None else
                  f", {report['settings']['lost_threshold']:g} rad off at {lost:.2f} s (stopped there)")

@@ -230,9 +230,11 @@ def test_the_open_loop_stops_once_it_is_lost(pendulum, swings):
     stopped = fidelity.check(plan, model=pendulum, lost_threshold=threshold)
     k = int(np.argmax(deviation > threshold))  # the first node that far off
     assert stopped["lost_time"] == pytest.approx(plan.t[k])
-    q = np.array(stopped["open_loop_q"])
+    q = stopped["open_loop_q"]
     np.testing.assert_allclose(q[:k + 1], np.array(whole["open_loop_q"])[:k + 1], rtol=0, atol=1e-12)
-    assert np.all(np.isnan(q[k + 1:])) and stopped["open_loop_final_angle_error"] == math.inf
+    assert all(x is None for row in q[k + 1:] for x in row) and stopped["open_loop_final_angle_error"] is None
+    assert stopped["open_loop_max_angle_error"] == pytest.approx(deviation[k])
+    assert json.loads(dumps_json(stopped)) == json.loads(json.dumps(stopped))  # stored as it is
     assert stopped["drift_time"] == whole["drift_time"] and "stopped there" in fidelity.summary(stopped)
     for bad in (0.0, -1.0, math.nan, True):
         with pytest.raises(ValueError, match="lost_threshold"):

@@ -125,8 +125,8 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
       the transcription's interpolation is no motion to compare with), the start of the
       interval where the open loop failed if it failed first, or None; ``open_loop_failure``:
       None or {interval, reason}; ``lost_time`` (s): the node where an angle was first
-      ``lost_threshold`` from the plan and the open loop stopped (nan after it in
-      ``open_loop_q``; the final and largest errors are then inf), or None;
+      ``lost_threshold`` from the plan and the open loop stopped (None after it in
+      ``open_loop_q`` and for the final error; the largest is that node's), or None;
     - ``settings``: tolerances, threshold, the points carrying forces; ``wall_time`` (s).
     """
     t_start = time.perf_counter()
@@ -197,9 +197,11 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
     drift = float(t[over[0]]) if over.size else None
     if failure is not None and (drift is None or drift > t[failure["interval"]]):
         drift = float(t[failure["interval"]])
-    final = float(deviation[-1]) if failure is None and lost is None else math.inf
+    final = None if lost is not None else float(deviation[-1]) if failure is None else math.inf
     reached = deviation[np.isfinite(deviation)]
     loop_q = [[float(x) for x in row] for row in loop[:, :nq]]
+    if lost is not None:  # the nodes it did not integrate: None, as a stored report has them
+        loop_q = [row if np.isfinite(row).all() else [None] * nq for row in loop_q]
     if not open_loop:
         loop_q = final = drift = None
 
@@ -215,7 +217,7 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
         "failures": failures,
         "open_loop_q": loop_q,
         "open_loop_final_angle_error": final,
-        "open_loop_max_angle_error": (None if not open_loop else math.inf if failure is not None or lost is not None
+        "open_loop_max_angle_error": (None if not open_loop else math.inf if failure is not None
                                       else float(reached.max())),
         "drift_time": drift,
         "lost_time": lost,

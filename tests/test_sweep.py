@@ -293,26 +293,28 @@ def test_a_finished_sweep_is_resumed_without_solving_and_not_overwritten(local_s
 @pytest.mark.solve
 def test_a_killed_sweep_resumes_losing_and_repeating_nothing(tmp_path):
     out = tmp_path / "killed"
-    args = ["sweep", "standing_to_supine", "--grid", "L_qd=10,20,30,40,50,60,70,80", "--grid", f"N={N}",
+    # enough runs that the kill lands in the middle: each takes a fraction of a second
+    weights = [10.0 * k for k in range(1, 25)]
+    args = ["sweep", "standing_to_supine", "--grid", "L_qd=" + ",".join(f"{w:g}" for w in weights), "--grid", f"N={N}",
             "--workers", "2", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "ocp.cli", *args], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.time() + 300
         while time.time() < deadline and len(list((out / "runs").glob("*/row.json"))) < 2:
-            time.sleep(0.2)
+            time.sleep(0.02)
         os.killpg(proc.pid, signal.SIGKILL)  # the client and its cluster, without warning
     finally:
         proc.wait()
     finished = {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/row.json")}
-    assert 2 <= len(finished) < 8, "kill the sweep while it runs"
+    assert 2 <= len(finished) < len(weights), "kill the sweep while it runs"
     table = sw.read_table(out / sw.TABLE)  # whole (written atomically), and never names an unfinished run
     assert set(table.get("run", [])) <= set(finished)  # (a table of no rows has no columns)
     done = cli(*args, "--resume")
     assert done.returncode == 0, done.stderr
-    assert f"{len(finished)} of 8 runs have finished" in done.stderr
+    assert f"{len(finished)} of {len(weights)} runs have finished" in done.stderr
     rows = sw.read_table(out / sw.TABLE)
-    assert sorted(rows["L_qd"]) == [10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0]
+    assert sorted(rows["L_qd"]) == weights
     assert rows["success"].all()
     # What finished before the kill was not solved again.
     assert finished == {k: (out / "runs" / k / "row.json").stat().st_mtime_ns for k in finished}

@@ -72,14 +72,15 @@ def solve(
     problem = Problem(task, model, transcription=transcription, contacts=contacts, inactive=inactive,
                       compiled=compiled, parallel=parallel, ipopt=ipopt, verbose=verbose, solver=solver, fatrop=fatrop)
     values = Values(weights=weights, contact=contact, T=T)
+    chosen = start_scheme not in ("auto", None)  # a start the user named: the auto coarse start yields to it
     if coarse == "auto":
-        coarse = None if refine is not None or warm_start else auto_intervals(problem)
+        coarse = None if refine is not None or warm_start or chosen else auto_intervals(problem)
     if coarse is not None and (refine is not None or warm_start):
         raise ValueError("coarse starts the full dynamics from a coarse solve: it takes neither refine nor warm_start")
     if start_scheme == "auto":
         start_scheme = (None if coarse is not None or refine is not None or warm_start
                         else getattr(problem.scheme, "dynamic_start_scheme", None))
-    if start_scheme is not None and (coarse is not None or refine is not None or warm_start):
+    elif chosen and (coarse is not None or refine is not None or warm_start):
         raise ValueError("start_scheme starts the full dynamics from another scheme's solve: it takes neither "
                          "coarse, refine nor warm_start")
     if refine is not None:

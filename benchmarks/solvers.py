@@ -11,8 +11,11 @@ Each FATROP run is a fresh process stopped after --timeout s: FATROP has no time
 and a linear solve of its restoration phase may not return (measured: more than 15 minutes on
 prone_to_standing), which no guard inside the process can end.
 
-    python benchmarks/solvers.py [--repeats 3] [--timeout 120] [--out BENCHMARKS.md]
-    python benchmarks/solvers.py --one TASK --solver ipopt|fatrop --phase d|ps [--repeats 3] [--verbose]   # JSON
+With --convexify M, FATROP gets every stage's Hessian block with its eigenvalues clipped at M
+(``fatrop={"convexify_margin": M}``, ocp.fatrop.StageConvexified), in a section of its own.
+
+    python benchmarks/solvers.py [--repeats 3] [--timeout 120] [--convexify M] [--out BENCHMARKS.md]
+    python benchmarks/solvers.py --one TASK --solver ipopt|fatrop --phase d|ps [--repeats 3] [--convexify M] [--verbose]   # JSON
 """
 
 from __future__ import annotations
@@ -34,9 +37,10 @@ from sections import BENCHMARKS, machine, write_section  # noqa: E402
 TASKS = ("supine_to_standing", "prone_to_standing", "standing_to_supine", "standing_to_prone")
 
 
-def one(task_name: str, solver: str, phase: str, repeats: int, verbose: bool = False) -> dict:
+def one(task_name: str, solver: str, phase: str, repeats: int, verbose: bool = False,
+        convexify: float | None = None) -> dict:
     """Solve one phase ``repeats`` times in this process; D starts from Ipopt's PS solution;
-    ``verbose`` prints the solver's iterations."""
+    ``verbose`` prints the solver's iterations; ``convexify``: FATROP's stage blocks' margin."""
     import numpy as np
 
     import robot
@@ -52,7 +56,8 @@ def one(task_name: str, solver: str, phase: str, repeats: int, verbose: bool = F
         sol = nlp.solver(_solver_options(False, {}), "ps")(x0=ps.initial_point(pseudo_static=True),
                                                           **ps.numbers(pseudo_static=True))
         guess = Guess(blocks=nlp.layout.unpack(np.array(sol["x"]).ravel()))
-    problem = Problem(task, model, solver=solver, verbose=verbose)
+    fatrop = {"convexify_margin": convexify} if convexify and solver == "fatrop" else None
+    problem = Problem(task, model, solver=solver, verbose=verbose, fatrop=fatrop)
     runs = []
     for _ in range(repeats):
         result = problem.solve(guess=guess, pseudo_static=phase == "ps")
@@ -69,9 +74,10 @@ def one(task_name: str, solver: str, phase: str, repeats: int, verbose: bool = F
     return record
 
 
-def process(task_name: str, solver: str, phase: str, repeats: int, timeout: float) -> dict:
+def process(task_name: str, solver: str, phase: str, repeats: int, timeout: float,
+            convexify: float | None = None) -> dict:
     cmd = [sys.executable, __file__, "--one", task_name, "--solver", solver, "--phase", phase,
-           "--repeats", str(repeats)]
+           "--repeats", str(repeats)] + (["--convexify", repr(convexify)] if convexify else [])
     t0 = time.perf_counter()
     try:
         out = subprocess.run(cmd, capture_output=True, text=True, check=True, timeout=timeout)
@@ -81,14 +87,19 @@ def process(task_name: str, solver: str, phase: str, repeats: int, timeout: floa
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def table(rows: list[dict], repeats: int, timeout: float) -> str:
+def table(rows: list[dict], repeats: int, timeout: float, convexify: float | None = None) -> str:
     def number(value, fmt):
         return "–" if value is None else format(value, fmt)
 
-    lines = ["## Ipopt against FATROP", "",
+    flag, title, what = "", "## Ipopt against FATROP", ""
+    if convexify:
+        flag, title = f" --convexify {convexify:g}", "## Ipopt against FATROP on stage-wise convexified Hessians"
+        what = (f" FATROP's Hessian: every stage's block with its eigenvalues clipped at {convexify:g} "
+                "(`fatrop={\"convexify_margin\": ...}`), so that no inertia correction is ever due.")
+    lines = [title, "",
              f"Measured {date.today()} on {machine()}; `python benchmarks/solvers.py --repeats {repeats} "
-             f"--timeout {timeout:g}`. N = 100, Pinocchio, augmented, minimal, midpoint rule; wall times are "
-             f"medians of {repeats} solves in one process (a FATROP run that did not return is stopped).",
+             f"--timeout {timeout:g}{flag}`. N = 100, Pinocchio, augmented, minimal, midpoint rule; wall times are "
+             f"medians of {repeats} solves in one process (a FATROP run that did not return is stopped).{what}",
              "",
              "The dynamic phase from the pseudo-static solution:",
              "",
@@ -120,21 +131,26 @@ def main() -> None:
     parser.add_argument("--one", metavar="TASK")
     parser.add_argument("--solver", choices=("ipopt", "fatrop"))
     parser.add_argument("--phase", choices=("d", "ps"))
+    parser.add_argument("--convexify", type=float, default=None, metavar="M",
+                        help="FATROP on each stage's Hessian block with its eigenvalues clipped at M")
     parser.add_argument("--verbose", action="store_true", help="with --one: print the solver's iterations")
     args = parser.parse_args()
+    if args.convexify is not None and not args.convexify > 0:
+        parser.error(f"--convexify must be positive, got {args.convexify}")
     if args.one:
-        print(json.dumps(one(args.one, args.solver, args.phase, args.repeats, args.verbose)))
+        print(json.dumps(one(args.one, args.solver, args.phase, args.repeats, args.verbose, args.convexify)))
         return
     rows = []
     for task in TASKS:
         for phase in ("d", "ps"):
             for solver in ("ipopt", "fatrop"):
-                rows.append(process(task, solver, phase, args.repeats, args.timeout))
+                rows.append(process(task, solver, phase, args.repeats, args.timeout, args.convexify))
                 r = rows[-1]
                 print(f"{task} {phase} {solver}: {r['status']}, {r['iterations']} it, {r['wall']:.2f} s", flush=True)
-    text = table(rows, args.repeats, args.timeout)
+    text = table(rows, args.repeats, args.timeout, args.convexify)
     print(text)
-    print(f"wrote the section 'solvers' of {write_section('solvers', text, args.out)}")
+    section = "solvers-convexified" if args.convexify else "solvers"
+    print(f"wrote the section '{section}' of {write_section(section, text, args.out)}")
 
 
 if __name__ == "__main__":

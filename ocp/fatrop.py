@@ -32,9 +32,11 @@ import numpy as np
 
 from ocp.assembly import BlockNLP, Stage
 
-#: FATROP's settings unless overridden (its own names, and ``max_wall_time`` in s: the guard's).
-#: Tolerance and iteration limit as Ipopt's.
+#: FATROP's settings unless overridden (its own names, and two of ours: ``max_wall_time`` in s,
+#: the guard's, and ``convexify_margin``, :class:`StageConvexified`'s). Tolerance and iteration
+#: limit as Ipopt's.
 FATROP_DEFAULTS = {"tol": 1e-8, "max_iter": 3000}
+OURS = ("max_wall_time", "convexify_margin")
 
 
 #: FATROP's return flags (its IpSolverReturnFlag, in order) in Ipopt's words.
@@ -97,6 +99,65 @@ class Guard(ca.Callback):
         return [float("nan") if self.stopped else 0.0]
 
 
+class StageConvexified(ca.Callback):
+    """The Lagrangian's Hessian with each stage's block made positive definite: its eigenvalues
+    clipped at ``margin`` from below (casadi's "eigen-clip", which FATROP's casadi interface does
+    not apply to a Hessian handed over in ``cache``).
+
+    A Riccati recursion needs every stage's reduced Hessian positive definite, where Ipopt's
+    inertia test asks that only of the whole one; with every block positive definite both hold
+    at any iterate, so no inertia correction is ever due. The price is a Newton step on a
+    different Hessian wherever a block was indefinite: convergence slows from superlinear to
+    linear (``benchmarks/solvers.py``). The stage-wise form keeps every Hessian entry inside one
+    stage's (x_k, u_k), so the blocks are the stages.
+
+    ``hessian`` is the upper triangle (x, p, lam_f, lam_g) -> H, ``sizes`` the stages' widths.
+    """
+
+    def __init__(self, name: str, hessian: ca.Function, sizes: list[int], margin: float):
+        ca.Callback.__init__(self)
+        self.hessian, self.margin = hessian, margin
+        starts = np.concatenate([[0], np.cumsum(sizes)])
+        rows, cols = (np.asarray(i) for i in hessian.sparsity_out(0).get_triplet())
+        stage = np.searchsorted(starts, rows, side="right") - 1
+        if np.any(stage != np.searchsorted(starts, cols, side="right") - 1):
+            raise ValueError("the Hessian couples two stages: it has no stage-wise blocks to convexify")
+        # one stack per width (every interval stage has one, the last node another)
+        self.stacks = []
+        for width in dict.fromkeys(sizes):
+            members = np.flatnonzero(np.asarray(sizes) == width)
+            mine = np.isin(stage, members)
+            self.stacks.append((width, members, np.flatnonzero(mine), np.searchsorted(members, stage[mine]),
+                                rows[mine] - starts[stage[mine]], cols[mine] - starts[stage[mine]]))
+        self.order = np.argsort(np.concatenate([s[1] for s in self.stacks]), kind="stable")
+        self.pattern = ca.diagcat(*[ca.Sparsity.dense(n, n) for n in sizes])
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return self.hessian.n_in()
+
+    def get_sparsity_in(self, i):
+        return self.hessian.sparsity_in(i)
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_out(self, i):
+        return self.pattern
+
+    def eval(self, arg):
+        values = np.asarray(self.hessian.call(arg)[0].nonzeros())
+        blocks = []
+        for width, members, entries, which, i, j in self.stacks:
+            stack = np.zeros((members.size, width, width))
+            stack[which, i, j] = values[entries]
+            stack[which, j, i] = values[entries]
+            eigenvalues, vectors = np.linalg.eigh(stack)
+            clipped = (vectors * np.maximum(eigenvalues, self.margin)[:, None, :]) @ vectors.transpose(0, 2, 1)
+            blocks += list(clipped)
+        return [ca.DM(self.pattern, np.concatenate([blocks[k].ravel(order="F") for k in self.order]))]
+
+
 class NoStagewiseForm(ValueError):
     """The NLP's stages do not fit the stage-wise form (a row or cost couples non-neighbours)."""
 
@@ -127,6 +188,7 @@ class StagewiseNLP:
     copied: np.ndarray
     n_rows: int
     guard: Guard = field(default_factory=lambda: Guard("fatrop_guard"))
+    convexified: dict = field(default_factory=dict)  # margin -> StageConvexified (the solvers call, not own, them)
 
     @classmethod
     def of(cls, nlp, functions: dict) -> "StagewiseNLP":
@@ -224,9 +286,10 @@ class StagewiseNLP:
     def solver(self, name: str, options: dict | None = None, verbose: bool = False) -> ca.Function:
         """FATROP on this form, with our assembled derivatives in the Functions it looks up:
         the gradient, the Jacobian with g, and the full (not triangular) Lagrangian Hessian with
-        the Lagrangian's gradient. (casadi's ``convexify_strategy`` is not offered: with FATROP it
-        changes the Hessian's pattern but not the values handed over, and the solve stopped after
-        two iterations.)"""
+        the Lagrangian's gradient; with ``convexify_margin`` in ``options``, each stage's block of
+        it made positive definite (:class:`StageConvexified`). (casadi's ``convexify_strategy`` is
+        not offered: with FATROP it changes the Hessian's pattern but not the values handed over,
+        and the solve stopped after two iterations.)"""
         b = self.block
         functions = b.options
         x, p = b.problem["x"], b.problem["p"]
@@ -236,8 +299,17 @@ class StagewiseNLP:
         grad = functions["grad_f"](x, p)[1]
         g, jac = functions["jac_g"](x, p)
         g = g + stop
-        upper = functions["hess_lag"](x, p, lam_f, lam_g)
-        full = upper + upper.T - ca.diag(ca.diag(upper))
+        settings = {**FATROP_DEFAULTS, "print_level": 5 if verbose else 0, **(options or {})}
+        margin = settings.get("convexify_margin")
+        if margin is None:
+            upper = functions["hess_lag"](x, p, lam_f, lam_g)
+            full = upper + upper.T - ca.diag(ca.diag(upper))
+        else:
+            if margin not in self.convexified:
+                sizes = [n + m for n, m in zip(self.dims["nx"], self.dims["nu"])]
+                self.convexified[margin] = StageConvexified("convexified_hessian", functions["hess_lag"], sizes,
+                                                            margin)
+            full = self.convexified[margin](x, p, lam_f, lam_g)
         cache = {
             "nlp_grad_f": ca.Function("nlp_grad_f", [x, p], [grad], ["x", "p"], ["grad_f_x"]),
             "nlp_jac_g": ca.Function("nlp_jac_g", [x, p], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
@@ -245,8 +317,8 @@ class StagewiseNLP:
                                       [lam_f * grad + ca.mtimes(jac.T, lam_g), full],
                                       ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"]),
         }
-        settings = {**FATROP_DEFAULTS, "print_level": 5 if verbose else 0, **(options or {})}
-        settings.pop("max_wall_time", None)  # ours (the guard's), not FATROP's
+        for ours in OURS:  # not FATROP's
+            settings.pop(ours, None)
         return ca.nlpsol(name, "fatrop", problem, {
             "structure_detection": "manual", **self.dims, "cache": cache, "fatrop": settings,
             "print_time": False, "error_on_fail": False})

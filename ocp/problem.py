@@ -166,6 +166,9 @@ def check_fatrop(options: dict) -> dict:
     for key, value in options.items():
         if not isinstance(key, str) or not isinstance(value, (bool, int, float)) or not np.isfinite(value):
             raise ValueError(f"FATROP option {key!r} must be a finite number or a boolean, got {value!r}")
+    if "convexify_margin" in options and not options["convexify_margin"] > 0:
+        raise ValueError(f"FATROP's convexify_margin must be positive (the smallest eigenvalue a stage's Hessian "
+                         f"block keeps), got {options['convexify_margin']!r}")
     return dict(options)
 
 
@@ -211,7 +214,9 @@ class Problem:
         (:mod:`ocp.fatrop`; a scheme of interval and node stages, no budget rows) and returns its
         multipliers, but takes no initial ones (a warm start is primal only).
     fatrop
-        Extra FATROP options (:data:`ocp.fatrop.FATROP_DEFAULTS` are its defaults here).
+        Extra FATROP options (:data:`ocp.fatrop.FATROP_DEFAULTS` are its defaults here), and
+        ``max_wall_time`` (s) and ``convexify_margin`` (each stage's Hessian block made positive
+        definite, its eigenvalues clipped at this: :class:`ocp.fatrop.StageConvexified`).
     verbose
         Print the solver's iteration log.
     budget_rows

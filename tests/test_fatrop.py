@@ -67,10 +67,41 @@ def test_the_stagewise_form_has_the_block_nlps_values_and_derivatives(models, rn
     assert not outside.any()
 
 
+def test_the_convexified_hessian_clips_each_stages_block_and_nothing_else(models, rng):
+    problem = Problem(humanoid_task("prone_to_standing").with_options(N=5), models["pinocchio"])
+    nlp = problem.nlp(pseudo_static=False)
+    form = nlp.stagewise()
+    n, ny = nlp.layout.n_variables, form.block.nx
+    y = form.variables(problem.initial_point(pseudo_static=False) + 0.05 * rng.standard_normal(n))
+    p = problem.numbers(pseudo_static=False)["p"]
+    lam = 100.0 * rng.standard_normal(form.block.ng)  # large multipliers: indefinite blocks
+    margin = 1e-3
+    exact = _symmetric(form.block.options["hess_lag"](y, p, 1.0, lam))
+    form.solver("convexified", {"convexify_margin": margin})
+    clipped = _dense(form.convexified[margin](y, p, 1.0, lam))
+
+    widths = [a + b for a, b in zip(form.dims["nx"], form.dims["nu"])]
+    starts = np.concatenate([[0], np.cumsum(widths)])
+    inside = np.zeros((ny, ny), dtype=bool)
+    indefinite = 0
+    for a, b in zip(starts[:-1], starts[1:]):
+        inside[a:b, a:b] = True
+        eigenvalues, vectors = np.linalg.eigh(exact[a:b, a:b])
+        indefinite += eigenvalues.min() < 0
+        reference = vectors @ np.diag(np.maximum(eigenvalues, margin)) @ vectors.T
+        assert np.allclose(clipped[a:b, a:b], reference, rtol=1e-10, atol=1e-9 * np.abs(reference).max())
+        assert np.linalg.eigvalsh(clipped[a:b, a:b]).min() > margin * (1 - 1e-6)
+    assert indefinite > 0, "the test needs an indefinite block to clip"
+    assert not clipped[~inside].any() and not exact[~inside].any()
+
+
 @pytest.fixture(scope="module")
 def swing_up(pendulum):
     model, task = pendulum
-    return {solver: Problem(task, model, solver=solver).solve(pseudo_static=False) for solver in ("ipopt", "fatrop")}
+    solved = {solver: Problem(task, model, solver=solver).solve(pseudo_static=False) for solver in ("ipopt", "fatrop")}
+    solved["convexified"] = Problem(task, model, solver="fatrop", fatrop={"convexify_margin": 1e-6}).solve(
+        pseudo_static=False)
+    return solved
 
 
 def test_fatrop_reaches_ipopts_optimum_with_its_multipliers(swing_up):
@@ -85,12 +116,24 @@ def test_fatrop_reaches_ipopts_optimum_with_its_multipliers(swing_up):
     assert lam_f.shape == lam_i.shape and np.abs(lam_f - lam_i).max() <= 1e-4 * np.abs(lam_i).max()
 
 
+def test_fatrop_on_convexified_blocks_reaches_the_same_optimum_more_slowly(swing_up):
+    # Clipped blocks are a different Hessian wherever a block was indefinite: the steps stay
+    # descent steps, and converge, but linearly (BENCHMARKS.md, "solvers-convexified").
+    ipopt, convexified = swing_up["ipopt"], swing_up["convexified"]
+    assert convexified.options["fatrop"]["convexify_margin"] == 1e-6
+    assert convexified.phases[0].iterations > ipopt.phases[0].iterations
+    assert sum(convexified.costs.values()) == pytest.approx(sum(ipopt.costs.values()), rel=1e-8)
+    assert np.allclose(convexified.q, ipopt.q, atol=1e-4)
+
+
 def test_fatrop_is_refused_where_it_cannot_run(models, pendulum):
     model, task = pendulum
     with pytest.raises(ValueError, match="unknown solver 'snopt'; choose one of ipopt, fatrop"):
         Problem(task, model, solver="snopt")
     with pytest.raises(ValueError, match="FATROP takes no budget rows"):
         Problem(task, model, solver="fatrop", budget_rows=1)
+    with pytest.raises(ValueError, match="convexify_margin must be positive"):
+        Problem(task, model, solver="fatrop", fatrop={"convexify_margin": 0.0})
     with pytest.raises(ValueError, match="FATROP option 'tol' must be a finite number"):
         Problem(task, model, solver="fatrop", fatrop={"tol": float("nan")})
     with pytest.raises(ValueError, match="warm_start starts the dynamic phase from multipliers"):

@@ -122,14 +122,21 @@ class StageConvexified(ca.Callback):
         stage = np.searchsorted(starts, rows, side="right") - 1
         if np.any(stage != np.searchsorted(starts, cols, side="right") - 1):
             raise ValueError("the Hessian couples two stages: it has no stage-wise blocks to convexify")
-        # one stack per width (every interval stage has one, the last node another)
+        # one stack per width (every interval stage has one, the last node another), and where each
+        # block's entries go in the output (block-diagonal: a block's columns follow each other)
+        offsets = np.concatenate([[0], np.cumsum(np.square(sizes))])
         self.stacks = []
         for width in dict.fromkeys(sizes):
             members = np.flatnonzero(np.asarray(sizes) == width)
             mine = np.isin(stage, members)
-            self.stacks.append((width, members, np.flatnonzero(mine), np.searchsorted(members, stage[mine]),
-                                rows[mine] - starts[stage[mine]], cols[mine] - starts[stage[mine]]))
-        self.order = np.argsort(np.concatenate([s[1] for s in self.stacks]), kind="stable")
+            self.stacks.append((width, members.size, np.flatnonzero(mine), np.searchsorted(members, stage[mine]),
+                                rows[mine] - starts[stage[mine]], cols[mine] - starts[stage[mine]],
+                                offsets[members][:, None] + np.arange(width * width)))
+        self.n_out = int(offsets[-1])
+        # numpy buffers in and out: casadi's DM conversions would cost more than the clipping
+        self.buffer, self.evaluate = hessian.buffer()
+        self.values = np.empty(hessian.nnz_out(0))
+        self.buffer.set_res(0, memoryview(self.values))
         self.pattern = ca.diagcat(*[ca.Sparsity.dense(n, n) for n in sizes])
         self.construct(name, {})
 
@@ -145,17 +152,34 @@ class StageConvexified(ca.Callback):
     def get_sparsity_out(self, i):
         return self.pattern
 
-    def eval(self, arg):
-        values = np.asarray(self.hessian.call(arg)[0].nonzeros())
-        blocks = []
-        for width, members, entries, which, i, j in self.stacks:
-            stack = np.zeros((members.size, width, width))
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        for k, a in enumerate(arg):
+            self.buffer.set_arg(k, a)
+        self.evaluate()
+        values, out = self.values, np.frombuffer(res[0], dtype=float)
+        for width, count, entries, which, i, j, place in self.stacks:
+            stack = np.zeros((count, width, width))
             stack[which, i, j] = values[entries]
             stack[which, j, i] = values[entries]
-            eigenvalues, vectors = np.linalg.eigh(stack)
-            clipped = (vectors * np.maximum(eigenvalues, self.margin)[:, None, :]) @ vectors.transpose(0, 2, 1)
-            blocks += list(clipped)
-        return [ca.DM(self.pattern, np.concatenate([blocks[k].ravel(order="F") for k in self.order]))]
+            # only the blocks with an eigenvalue below the margin change: found by Cholesky, cheaper than eigh
+            shifted = stack - self.margin * np.eye(width)
+            low = [k for k in range(count) if not _positive_definite(shifted[k])]
+            if low:
+                eigenvalues, vectors = np.linalg.eigh(stack[low])
+                stack[low] = (vectors * np.maximum(eigenvalues, self.margin)[:, None, :]) @ vectors.transpose(0, 2, 1)
+            out[place] = stack.reshape(count, -1)  # symmetric: row-major is column-major
+        return 0
+
+
+def _positive_definite(matrix: np.ndarray) -> bool:
+    try:
+        np.linalg.cholesky(matrix)
+        return True
+    except np.linalg.LinAlgError:
+        return False
 
 
 class NoStagewiseForm(ValueError):

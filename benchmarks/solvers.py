@@ -11,10 +11,15 @@ Each FATROP run is a fresh process stopped after --timeout s: FATROP has no time
 and a linear solve of its restoration phase may not return (measured: more than 15 minutes on
 prone_to_standing), which no guard inside the process can end.
 
+With --sizes N1 N2 ..., instead: supine_to_standing's dynamic phase at each N, from the straight
+line, 30 iterations of each solver (a second solve, so that the solver's construction is not in
+it), and the time casadi takes to construct FATROP's nlpsol: how each grows with N.
+
 With --convexify M, FATROP gets every stage's Hessian block with its eigenvalues clipped at M
 (``fatrop={"convexify_margin": M}``, ocp.fatrop.StageConvexified), in a section of its own.
 
     python benchmarks/solvers.py [--repeats 3] [--timeout 120] [--convexify M] [--out BENCHMARKS.md]
+    python benchmarks/solvers.py --sizes 100 200 400 800 1600
     python benchmarks/solvers.py --one TASK --solver ipopt|fatrop --phase d|ps [--repeats 3] [--convexify M] [--verbose]   # JSON
 """
 
@@ -74,6 +79,53 @@ def one(task_name: str, solver: str, phase: str, repeats: int, verbose: bool = F
     return record
 
 
+ITERATIONS = 30  # per solve in the --sizes study
+
+
+def per_size(N: int) -> dict:
+    """supine_to_standing's D phase at N: FATROP's nlpsol construction, and ms per iteration of
+    each solver over ITERATIONS iterations from the straight line (the second of two solves)."""
+    import robot
+    from ocp.humanoid import humanoid_task
+    from ocp.problem import Problem
+
+    model, task = robot.humanoid("pinocchio"), humanoid_task("supine_to_standing").with_options(N=N)
+    row = {"N": N}
+    for solver in ("ipopt", "fatrop"):
+        problem = Problem(task, model, solver=solver, **{solver: {"max_iter": ITERATIONS}})
+        nlp = problem.nlp(pseudo_static=False)
+        if solver == "fatrop":
+            t0 = time.perf_counter()
+            nlp.fatrop(problem.fatrop, "supine_to_standing_dynamic", False)  # what the first solve builds
+            row["construction"] = time.perf_counter() - t0
+        for _ in range(2):
+            phase = problem.solve(pseudo_static=False).phases[0]
+        row[solver] = 1000 * phase.wall_time / phase.iterations
+        print(f"N = {N} {solver}: {phase.iterations} it, {row[solver]:.1f} ms per iteration", flush=True)
+    return row
+
+
+def size_table(rows: list[dict]) -> str:
+    base = rows[0]
+    lines = ["## Ipopt against FATROP as N grows", "",
+             f"Measured {date.today()} on {machine()}; `python benchmarks/solvers.py --sizes "
+             f"{' '.join(str(r['N']) for r in rows)}`. supine → standing's dynamic phase, Pinocchio, augmented, "
+             f"minimal, midpoint rule, from the straight line; {ITERATIONS} iterations of each solver, the second of "
+             "two solves (the first builds the solver). Per 100 intervals: ms per iteration × 100 / N, and its ratio "
+             f"to N = {base['N']}'s (linear in N: 1). Construction: casadi building FATROP's nlpsol "
+             "(`FatropInterface::init`), once per NLP.",
+             "",
+             "| N | Ipopt ms/it | per 100 intervals | ratio | FATROP ms/it | per 100 intervals | ratio | "
+             "FATROP construction (s) |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        per = {s: 100 * r[s] / r["N"] for s in ("ipopt", "fatrop")}
+        ratio = {s: per[s] / (100 * base[s] / base["N"]) for s in per}
+        lines.append(f"| {r['N']} | {r['ipopt']:.1f} | {per['ipopt']:.1f} | {ratio['ipopt']:.2f} | {r['fatrop']:.1f} | "
+                     f"{per['fatrop']:.1f} | {ratio['fatrop']:.2f} | {r['construction']:.2f} |")
+    return "\n".join(lines)
+
+
 def process(task_name: str, solver: str, phase: str, repeats: int, timeout: float,
             convexify: float | None = None) -> dict:
     cmd = [sys.executable, __file__, "--one", task_name, "--solver", solver, "--phase", phase,
@@ -95,7 +147,7 @@ def table(rows: list[dict], repeats: int, timeout: float, convexify: float | Non
     if convexify:
         flag, title = f" --convexify {convexify:g}", "## Ipopt against FATROP on stage-wise convexified Hessians"
         what = (f" FATROP's Hessian: every stage's block with its eigenvalues clipped at {convexify:g} "
-                "(`fatrop={\"convexify_margin\": ...}`), so that no inertia correction is ever due.")
+                "(`fatrop={\"convexify_margin\": ...}`), so that curvature asks for no inertia correction.")
     lines = [title, "",
              f"Measured {date.today()} on {machine()}; `python benchmarks/solvers.py --repeats {repeats} "
              f"--timeout {timeout:g}{flag}`. N = 100, Pinocchio, augmented, minimal, midpoint rule; wall times are "
@@ -133,8 +185,17 @@ def main() -> None:
     parser.add_argument("--phase", choices=("d", "ps"))
     parser.add_argument("--convexify", type=float, default=None, metavar="M",
                         help="FATROP on each stage's Hessian block with its eigenvalues clipped at M")
+    parser.add_argument("--sizes", type=int, nargs="+", default=None, metavar="N",
+                        help="instead: time per iteration and FATROP's construction against N")
     parser.add_argument("--verbose", action="store_true", help="with --one: print the solver's iterations")
     args = parser.parse_args()
+    if args.sizes:
+        if min(args.sizes) < 2:
+            parser.error(f"--sizes must be at least 2 intervals, got {args.sizes}")
+        text = size_table([per_size(N) for N in args.sizes])
+        print(text)
+        print(f"wrote the section 'solvers-n' of {write_section('solvers-n', text, args.out)}")
+        return
     if args.convexify is not None and not args.convexify > 0:
         parser.error(f"--convexify must be positive, got {args.convexify}")
     if args.one:

@@ -104,12 +104,17 @@ class StageConvexified(ca.Callback):
     clipped at ``margin`` from below (casadi's "eigen-clip", which FATROP's casadi interface does
     not apply to a Hessian handed over in ``cache``).
 
-    A Riccati recursion needs every stage's reduced Hessian positive definite, where Ipopt's
-    inertia test asks that only of the whole one; with every block positive definite both hold
-    at any iterate, so no inertia correction is ever due. The price is a Newton step on a
-    different Hessian wherever a block was indefinite: convergence slows from superlinear to
-    linear (``benchmarks/solvers.py``). The stage-wise form keeps every Hessian entry inside one
-    stage's (x_k, u_k), so the blocks are the stages.
+    FATROP's Riccati recursion factorises each stage's reduced Hessian by Cholesky and, where one
+    is not positive definite, regularises the whole Hessian and factorises again. Far from an
+    optimum the contact law's terms make blocks indefinite, and on the prone tasks that sent
+    FATROP into a restoration phase that did not return. With every block positive definite so
+    is every stage's reduced Hessian (in exact arithmetic), so curvature asks for no correction.
+    The price is a Newton step on a different Hessian wherever a block was indefinite:
+    convergence slows from superlinear to linear. What it showed (``benchmarks/solvers.py
+    --convexify``): FATROP still reports indefinite stages near the optimum, where now none
+    is, so its stalls there are its factorisation's numerics, not the problem's curvature. The
+    stage-wise form keeps every Hessian entry inside one stage's (x_k, u_k): the blocks are the
+    stages.
 
     ``hessian`` is the upper triangle (x, p, lam_f, lam_g) -> H, ``sizes`` the stages' widths.
     """

@@ -36,7 +36,7 @@ from ocp.assembly import BlockNLP, Stage
 #: the guard's, and ``convexify_margin``, :class:`StageConvexified`'s). Tolerance and iteration
 #: limit as Ipopt's.
 FATROP_DEFAULTS = {"tol": 1e-8, "max_iter": 3000}
-OURS = ("max_wall_time", "convexify_margin")
+OUR_OPTIONS = ("max_wall_time", "convexify_margin")
 
 
 #: FATROP's return flags (its IpSolverReturnFlag, in order) in Ipopt's words.
@@ -346,7 +346,7 @@ class StagewiseNLP:
                                       [lam_f * grad + ca.mtimes(jac.T, lam_g), full],
                                       ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"]),
         }
-        for ours in OURS:  # not FATROP's
+        for ours in OUR_OPTIONS:  # not FATROP's
             settings.pop(ours, None)
         return ca.nlpsol(name, "fatrop", problem, {
             "structure_detection": "manual", **self.dims, "cache": cache, "fatrop": settings,

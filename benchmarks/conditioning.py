@@ -96,6 +96,7 @@ def analyse(problem, static: bool, x0: np.ndarray | None) -> dict:
     return {"x": x, "iterations": int(stats["iter_count"]), "status": stats["return_status"], "cost": float(sol["f"]),
             "corrected": int(regularised.sum()), "first_mu": int(first_mu.sum()),
             "free": int(free.sum()), "active": active.shape[0], "deficiency": active.shape[0] - rank,
+            "inequalities": int(inequality.sum()), "bounds": int(bound.sum()),
             "dependent": dict(dependent), "min_eig": float(reduced.min(initial=np.inf)),
             "negative": int((reduced < -1e-8).sum()), "max_eig": float(reduced.max(initial=-np.inf)),
             "null": null.shape[1]}
@@ -146,7 +147,8 @@ def main() -> int:
         for phase, got in zip(("PS", "D"), phases):
             dependent = ", ".join(f"{k} {v}" for k, v in sorted(got["dependent"].items())) or "none"
             table.append(f"| {name} | {phase} | {got['iterations']} | {got['corrected']} | {got['first_mu']} | "
-                         f"{got['free']} | {got['active']} | {got['deficiency']} ({dependent}) | {got['null']} | "
+                         f"{got['free']} | {got['active']} | {got['inequalities']} + {got['bounds']} | "
+                         f"{got['deficiency']} ({dependent}) | {got['null']} | "
                          f"{got['min_eig']:.2g} | {got['negative']} | {got['max_eig']:.3g} |")
             print(table[-1], flush=True)
         if args.ablation:
@@ -166,12 +168,14 @@ def main() -> int:
         f"the row-normalised active Jacobian below {DEPENDENT:g} of the largest, the dependent rows named by a "
         "pivoted QR. Reduced Hessian: the Lagrangian's Hessian on the active Jacobian's null space. Inertia "
         "corrections: iterations whose Hessian Ipopt regularised (a factorisation more each); first barrier: "
-        "iterations at mu = 0.1, the globalisation from the straight-line guess.",
+        "iterations at mu = 0.1, the globalisation from the straight-line guess. Active inequality rows and bounds: "
+        "the barrier terms an interior point carries to the optimum (FATROP condenses them into its stages' "
+        "Hessians).",
         "",
         "| task | phase | iterations | with an inertia correction | at the first barrier | free variables | "
-        "active rows | rank deficiency (dependent rows) | null space | reduced Hessian: smallest eigenvalue | "
-        "negative | largest |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "active rows | of them inequality rows + bounds | rank deficiency (dependent rows) | null space | "
+        "reduced Hessian: smallest eigenvalue | negative | largest |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         *table,
     ]
     if ablation:

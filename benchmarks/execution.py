@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import replace
 import sys
 import time
 from pathlib import Path
@@ -25,7 +24,7 @@ import robot
 from ocp import mpc, strategies
 from ocp.engines.execute import Hold, execute
 from ocp.engines.mujoco import FOOT_MARGIN, MujocoPlant
-from ocp.humanoid.tasks import TASK_NAMES, FootConstraint, humanoid_task, with_foot_margin
+from ocp.humanoid.tasks import TASK_NAMES, humanoid_task, with_foot, with_foot_margin
 from ocp.result import Result
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -81,8 +80,10 @@ def main() -> None:
     print("\n".join(static), flush=True)
     lines = [f"## Plans executed in MuJoCo with real feet (`python benchmarks/execution.py`, {time.strftime('%Y-%m-%d')})",
              "", f"{machine()}. Each task planned at N = 200 with the feet's centre of pressure {args.margin:g} m "
-             "inside the sole" + (f" and the ankle's force within a friction coefficient of {args.friction:g} (the "
-                                  "floor's: 1)" if args.friction is not None else "") + ", run on MuJoCo (a foot free in the plane) over T + 1 s: the plan's torques (open "
+             "inside the sole"
+             + (f" and the ankle's force within a friction coefficient of {args.friction:g} (the floor's: 1)"
+                if args.friction is not None else "")
+             + ", run on MuJoCo (a foot free in the plane) over T + 1 s: the plan's torques (open "
              "loop), plus a PD on the plan (feedback), re-planned every 25 ms from MuJoCo's joints by one SQP step "
              "on the whole sole (rti; a failed QP takes the fallbacks of `getup mpc`, the shifted previous plan "
              "last). A run reaches the goal with every joint within 2 deg, rates under 0.05 rad/s, the "
@@ -95,10 +96,10 @@ def main() -> None:
     for name in args.tasks:
         base = humanoid_task(name).with_options(N=200)
         task = with_foot_margin(base, args.margin)
-        if args.friction is not None:
-            task = replace(task, constraints=tuple(replace(c, foot=replace(c.foot, mu=args.friction))
-                                                   if isinstance(c, FootConstraint) else c for c in task.constraints))
-        kept = args.plans / f"{name}_margin_{args.margin:g}_mu_{args.friction}" if args.plans else None
+        mu = "" if args.friction is None else f"_mu_{args.friction:g}"
+        if mu:
+            task = with_foot(task, mu=args.friction)
+        kept = args.plans / f"{name}_margin_{args.margin:g}{mu}" if args.plans else None
         if kept and (kept / "result.json").is_file() and Result.load(kept).definition == task:
             plan = Result.load(kept)
         else:

@@ -171,7 +171,8 @@ class StageConvexified(ca.Callback):
             stack[which, j, i] = values[entries]
             # only the blocks with an eigenvalue below the margin change: found by Cholesky, cheaper than eigh
             shifted = stack - self.margin * np.eye(width)
-            low = [k for k in range(count) if not _positive_definite(shifted[k])]
+            low = [] if _positive_definite(shifted) else [k for k in range(count)
+                                                          if not _positive_definite(shifted[k])]
             if low:
                 eigenvalues, vectors = np.linalg.eigh(stack[low])
                 stack[low] = (vectors * np.maximum(eigenvalues, self.margin)[:, None, :]) @ vectors.transpose(0, 2, 1)
@@ -180,6 +181,7 @@ class StageConvexified(ca.Callback):
 
 
 def _positive_definite(matrix: np.ndarray) -> bool:
+    """Whether ``matrix`` (or every matrix of a stack) is positive definite."""
     try:
         np.linalg.cholesky(matrix)
         return True

@@ -166,7 +166,8 @@ def check_fatrop(options: dict) -> dict:
     for key, value in options.items():
         if not isinstance(key, str) or not isinstance(value, (bool, int, float)) or not np.isfinite(value):
             raise ValueError(f"FATROP option {key!r} must be a finite number or a boolean, got {value!r}")
-    if "convexify_margin" in options and not options["convexify_margin"] > 0:
+    margin = options.get("convexify_margin", 1.0)
+    if isinstance(margin, bool) or not margin > 0:
         raise ValueError(f"FATROP's convexify_margin must be positive (the smallest eigenvalue a stage's Hessian "
                          f"block keeps), got {options['convexify_margin']!r}")
     return dict(options)

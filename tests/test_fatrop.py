@@ -134,6 +134,8 @@ def test_fatrop_is_refused_where_it_cannot_run(models, pendulum):
         Problem(task, model, solver="fatrop", budget_rows=1)
     with pytest.raises(ValueError, match="convexify_margin must be positive"):
         Problem(task, model, solver="fatrop", fatrop={"convexify_margin": 0.0})
+    with pytest.raises(ValueError, match="convexify_margin must be positive"):
+        Problem(task, model, solver="fatrop", fatrop={"convexify_margin": True})
     with pytest.raises(ValueError, match="FATROP option 'tol' must be a finite number"):
         Problem(task, model, solver="fatrop", fatrop={"tol": float("nan")})
     with pytest.raises(ValueError, match="warm_start starts the dynamic phase from multipliers"):

@@ -136,6 +136,19 @@ def test_the_progress_bar_counts_finished_and_failed_runs_and_gives_an_eta():
     assert quiet.getvalue() == ""
 
 
+def test_a_given_tasks_run_changes_its_feet_and_only_them(pendulum):
+    from ocp.humanoid import foot_of
+
+    task = humanoid_task("supine_to_standing").with_options(N=4)
+    run = sw._task(task, {"foot.mu": 0.8, "N": 6})
+    assert foot_of(run).mu == 0.8 and foot_of(task).mu == 1.0 and run.N == 6
+    assert [type(c) for c in run.constraints] == [type(c) for c in task.constraints]
+    assert foot_of(run).a01 == foot_of(task).a01 and run.start == task.start
+    _, own = pendulum
+    with pytest.raises(ValueError, match="task 'swing_up' has no feet to change"):
+        sw._task(own, {"foot.mu": 0.8})
+
+
 def test_a_second_sweep_into_one_folder_is_refused(tmp_path):
     first = sw.SweepDir(tmp_path / "s", {"runs": []}, resume=False)
     try:

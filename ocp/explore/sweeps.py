@@ -151,7 +151,7 @@ _TASKS: LRUCache = LRUCache(maxsize=64)
 def _task(task, settings: dict):
     """The run's Task: a benchmark's postures are searched again with the run's contact and feet
     (as :func:`ocp.humanoid.studies.contact_sweep` does); a given Task keeps its own."""
-    from ocp.humanoid import FootConstraint, foot_of, humanoid_task
+    from ocp.humanoid import humanoid_task, with_foot
 
     contact_changes = {k: settings[k] for k in CONTACT if k in settings}
     foot_changes = {k[5:]: settings[k] for k in FOOT if k in settings}
@@ -163,11 +163,7 @@ def _task(task, settings: dict):
     else:
         solved = replace(task, contact=replace(task.contact, **contact_changes))
         if foot_changes:
-            if foot_of(task) is None:
-                raise ValueError(f"task {task.name!r} has no feet to change")
-            solved = replace(solved, constraints=tuple(
-                replace(t, foot=replace(t.foot, **foot_changes)) if isinstance(t, FootConstraint) else t
-                for t in task.constraints))
+            solved = with_foot(solved, **foot_changes)
     return solved.with_options(N=settings["N"]) if "N" in settings else solved
 
 

@@ -185,6 +185,15 @@ def foot_of(task: Task) -> Foot | None:
     return next((t.foot for t in task.constraints if isinstance(t, FootConstraint)), None)
 
 
+def with_foot(task: Task, **changes) -> Task:
+    """``task`` with every :class:`FootConstraint`'s :class:`Foot` changed (``mu=0.8``: a plan
+    that keeps the ankle's force inside a smaller friction cone than the floor's)."""
+    if foot_of(task) is None:
+        raise ValueError(f"task {task.name!r} has no feet to change")
+    return replace(task, constraints=tuple(replace(t, foot=replace(t.foot, **changes)) if isinstance(t, FootConstraint)
+                                           else t for t in task.constraints))
+
+
 def with_foot_margin(task: Task, margin: float) -> Task:
     """``task`` with the centre of pressure of every :class:`FootConstraint` kept ``margin`` (m)
     inside the sole (a plan for a real foot); ``task`` itself if it has no feet."""

@@ -6,12 +6,14 @@ For each task (Pinocchio backend, PS+D, augmented, minimal, N = 100), side by si
 - the stiffness of the dynamics along the midpoint solution: the eigenvalue of largest modulus
   of d(v, a)/d(q, v) with the contact law's forces (at every node and midpoint), and the
   longest step 2.785 / |lambda| for which the explicit RK4 is stable on it;
-- the midpoint rule at N = 100 (Ipopt time: median of --repeats) and refined until every
+- the midpoint rule at N = 100 (Ipopt time: median of --repeats; again on every core, which
+  slows it: why only an implicit integrator's pieces run on threads by default) and refined until every
   interval re-integrates within --tol (all rounds' time, once);
 - Hermite-Simpson at N = 100 (median of --repeats);
 - direct multiple shooting at N = 100 with each of --integrators and its default sub-steps
   (RK4: steps of at most 0.8 ms, for stability; Radau IIA: of at most 50 ms, for accuracy),
-  --ms-repeats runs each. An RK4 solve takes 15 to 60 minutes here: without rk4 in
+  --ms-repeats runs each, its intervals on every core (the default), and the Radau IIA again
+  on one thread (the same iterates: what the threads gain). An RK4 solve takes 15 to 60 minutes here: without rk4 in
   --integrators its cell is copied from the section already in the output file (marked).
 
 Every cell: iterations / Ipopt time (both phases) / largest interval re-integration error
@@ -40,6 +42,7 @@ import numpy as np
 
 import robot
 from ocp import fidelity
+from ocp.assembly import threads
 from ocp.formulation import contact_points
 from ocp.humanoid import TASK_NAMES, humanoid_task
 from ocp.problem import Problem
@@ -56,7 +59,8 @@ RK4_REAL_LIMIT = 2.785
 SECTION = "shooting"
 HEADER = ["task", "\\|lambda\\| (1/s)", "RK4 step limit (ms)", "midpoint N = 100", "midpoint refined (intervals)",
           "Hermite-Simpson N = 100", "multiple shooting RK4 (sub-steps)", "multiple shooting Radau IIA (steps)",
-          "Radau / midpoint", "Radau / refined", "cost: midpoint / HS / Radau"]
+          "Radau serial", "Radau / midpoint", "Radau / refined", "cost: midpoint / HS / Radau",
+          "midpoint on every core"]
 
 
 def stiffest(model, result) -> float:
@@ -117,6 +121,9 @@ def main() -> int:
         task = humanoid_task(name).with_options(N=args.N)
         midpoint = Problem(task, model)
         reference, t_mid = measured(midpoint, model, args.repeats)
+        threaded = Problem(task, model, parallel=threads())
+        threaded.solve()  # built outside the timing
+        t_threaded = measured(threaded, model, args.repeats)[1]
         lam = stiffest(model, reference)
         t0 = time.perf_counter()
         refined = refine(midpoint, args.tol)
@@ -132,6 +139,12 @@ def main() -> int:
             shooting[integrator] = (result, seconds, problem.scheme.substeps)
             print(f"  {integrator}: {result.summary()}; build {time.perf_counter() - t0 - seconds:.1f} s",
                   flush=True)
+        serial = None
+        if "radau" in shooting:  # the same iterates on one thread: what the threads gain
+            problem = Problem(task, model, transcription=MultipleShooting(), parallel=1)
+            problem.nlp(False)
+            serial, t_serial = measured(problem, model, args.ms_repeats)
+            print(f"  radau, serial: {serial.summary()}", flush=True)
         rk4 = (cell(*shooting["rk4"][:2], f" ({shooting['rk4'][2]})") if "rk4" in shooting
                else earlier.get(name, "no earlier run") + " †")
         radau, t_radau, steps = shooting["radau"] if "radau" in shooting else (None, None, None)
@@ -140,8 +153,9 @@ def main() -> int:
             name, f"{lam:.0f}", f"{1000 * RK4_REAL_LIMIT / lam:.2f}", cell(reference, t_mid),
             cell(refined, t_refined, f" ({refined.definition.N})"), cell(hs, t_hs), rk4,
             cell(radau, t_radau, f" ({steps})") if radau else "not run",
+            f"{serial.iterations} / {t_serial:.1f} s" if serial else "",
             f"{t_radau / t_mid:.0f}x" if radau else "", f"{t_radau / t_refined:.1f}x" if radau else "",
-            " / ".join(f"{c:.0f}" for c in costs)]) + " |")
+            " / ".join(f"{c:.0f}" for c in costs), f"{t_threaded:.2f} s"]) + " |")
         print(lines[-1], flush=True)
         write(args, lines)  # after each task: a task takes minutes
     return 0
@@ -190,7 +204,10 @@ def write(args, lines: list[str]) -> None:
         f"error (mrad, CVODES). Midpoint and Hermite-Simpson: median time of {args.repeats}; refined: every "
         f"round, once; multiple shooting: median of {args.ms_repeats}, with its sub-steps per interval in "
         "parentheses (RK4: steps of at most 0.8 ms for stability; Radau IIA, 3 stages: of at most 50 ms, "
-        "chosen for accuracy). † RK4 not re-run: its cell is the earlier run's, from this file.",
+        f"chosen for accuracy), its intervals on {threads()} threads (the default: every core on an implicit "
+        "integrator's pieces), and again on one (Radau serial); the collocation schemes serial (their default: "
+        "threads slow their cheap pieces: the last column, the midpoint rule's Ipopt time with them, median of "
+        f"{args.repeats}). † RK4 not re-run: its cell is the earlier run's, from this file.",
         "",
         "| " + " | ".join(HEADER) + " |",
         "| " + " | ".join("---" for _ in HEADER) + " |",

@@ -20,6 +20,7 @@ stages' gradient Function evaluated with p_j. Nothing new is differentiated or c
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -310,6 +311,11 @@ class _Remembered(ca.Callback):
         return _renamed(self.function.reverse(nadj), name, inames, onames, opts)
 
 
+def threads() -> int:
+    """The cores this process may run on: the threads of an implicit stage's calls by default."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 def _renamed(function: ca.Function, name, inames, onames, opts) -> ca.Function:
     args = function.mx_in()
     return ca.Function(name, args, function.call(args), inames, onames, opts)
@@ -360,7 +366,11 @@ class BlockNLP:
     stages, functions
         The pieces and their (possibly compiled) eval, grad, jac and hess Functions.
     parallel
-        Threads of the mapped calls.
+        Threads of the mapped calls: an integer for every stage (1: serial), or None (default)
+        for :func:`threads` on the implicit stages and serial calls of the others. An implicit
+        stage's piece (a Newton solve and its second derivatives) repays a thread's start; the
+        collocation schemes' far cheaper pieces do not: threads slow the
+        midpoint rule (``benchmarks/shooting.py`` measures both).
     budget_rows
         Number of budget rows (see the module), appended after the stages' constraints. The NLP's
         parameter vector is then [p, W_1, ..., W_budget_rows], each W_j ``len(weights)`` long.
@@ -374,7 +384,7 @@ class BlockNLP:
     """
 
     def __init__(self, n_variables: int, n_parameters: int, stages: list[Stage],
-                 functions: dict[str, dict[str, ca.Function]] | None = None, parallel: int = 1,
+                 functions: dict[str, dict[str, ca.Function]] | None = None, parallel: int | None = None,
                  budget_rows: int = 0, weights=(), row_order=None):
         self.nx = nx = n_variables
         self.stages = stages
@@ -388,7 +398,7 @@ class BlockNLP:
         p = p_all[:n_parameters]
         self.functions = {s.name: s.solving((functions or {}).get(s.name) or s.functions()) for s in stages}
         self._remembered = []
-        mapping = ("thread", parallel) if parallel > 1 else ("serial",)
+        self.threads = {}  # stage name -> threads of its mapped calls
         lam_f = ca.MX.sym("lam_f")
         n_rows = int(sum(s.g.numel() * s.count for s in stages))
         order = np.arange(n_rows) if row_order is None else np.asarray(row_order, dtype=np.int64)
@@ -429,6 +439,9 @@ class BlockNLP:
         for stage in stages:
             fn = self.functions[stage.name]
             K, ng = stage.count, stage.g.numel()
+            n_threads = parallel if parallel is not None else threads() if "unknowns" in fn else 1
+            self.threads[stage.name] = n_threads
+            mapping = ("thread", min(n_threads, K)) if n_threads > 1 else ("serial",)
             Z = x[stage.index.T.ravel().tolist()]
             Z = ca.reshape(Z, stage.index.shape[0], K)
             P, D = ca.repmat(p, 1, K), ca.DM(stage.data)

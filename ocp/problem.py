@@ -207,7 +207,10 @@ class Problem:
         Generate C for the per-piece derivatives and compile it once (cached on disk);
         otherwise evaluate them in casadi's virtual machine.
     parallel
-        Threads evaluating the pieces (casadi's map with "thread").
+        Threads evaluating the pieces (casadi's map with "thread"): a number for every piece
+        (1: serial), or None (default) for every core on the pieces of an implicit integrator
+        (multiple shooting's Radau IIA intervals) and serial calls of the others
+        (:class:`ocp.assembly.BlockNLP`).
     ipopt
         Extra Ipopt options.
     solver
@@ -226,7 +229,7 @@ class Problem:
     """
 
     def __init__(self, task: Task, model: robot.Model, transcription="midpoint", contacts: str = "augmented",
-                 inactive: str = "minimal", compiled: bool = True, parallel: int = 1, ipopt: dict | None = None,
+                 inactive: str = "minimal", compiled: bool = True, parallel: int | None = None, ipopt: dict | None = None,
                  verbose: bool = False, budget_rows: int = 0, solver: str = "ipopt", fatrop: dict | None = None):
         if not isinstance(task, Task):
             raise ValueError(f"task must be an ocp.Task, got {type(task).__name__} (a built-in task's name: "
@@ -245,7 +248,11 @@ class Problem:
         contact_formulation(contacts)  # names an unknown one before anything is built
         check_policy(inactive)
         check_task(self.model, task)
-        self.contacts, self.inactive, self.compiled, self.parallel = contacts, inactive, compiled, parallel
+        if parallel is not None and (isinstance(parallel, bool) or not isinstance(parallel, (int, np.integer))
+                                     or parallel < 1):
+            raise ValueError(f"parallel must be a number of threads (1 or more) or None, got {parallel!r}")
+        self.contacts, self.inactive, self.compiled = contacts, inactive, compiled
+        self.parallel = None if parallel is None else int(parallel)
         self.ipopt = check_ipopt(ipopt or {})
         self.budget_rows = budgeting.check_count(budget_rows)
         self.verbose = verbose

@@ -12,6 +12,7 @@ import pytest
 
 import robot
 from ocp import fidelity
+from ocp.assembly import threads
 from ocp.humanoid import humanoid_task
 from ocp.problem import Problem
 from ocp.transcriptions import MultipleShooting, transcription
@@ -223,6 +224,14 @@ def test_the_nlp_solves_for_an_implicit_stages_unknowns_once_per_point(pendulum,
     calls = []
     solve = remembered.function
     remembered.function = lambda *args: calls.append(1) or solve(*args)
+    try:
+        _count_the_solves(problem, nlp, remembered, calls, rng)
+    finally:  # the NLP stays in the process's cache
+        remembered.function = solve
+
+
+def _count_the_solves(problem, nlp, remembered, calls, rng):
+    block = nlp.block
     p = problem.numbers()["p"]
     x = problem.initial_point() + 0.01 * rng.standard_normal(nlp.layout.n_variables)
     lam_g = rng.standard_normal(block.ng)
@@ -239,6 +248,28 @@ def test_the_nlp_solves_for_an_implicit_stages_unknowns_once_per_point(pendulum,
     assert len(calls) == 2 and not np.array_equal(other[1], first[1])
     remembered.last = None  # forgotten: solved afresh, the same numbers
     assert all(np.array_equal(a, b) for a, b in zip(everything(moved), other)) and len(calls) == 3
+
+
+def test_an_implicit_stages_pieces_run_on_every_core_by_default_with_the_serial_numbers(pendulum, rng):
+    """parallel=None threads the implicit intervals (their Newton solves) and nothing else; the
+    values are the serial ones."""
+    model, task = pendulum
+    scheme = MultipleShooting(substeps=1, integrator="radau")
+    built = {n: Problem(task, model=model, transcription=scheme, compiled=False, parallel=n).nlp(False)
+             for n in (None, 1)}
+    hidden = {n: next(r for r in nlp.block._remembered if r is not None).function for n, nlp in built.items()}
+    assert hidden[None].class_name() == ("ThreadMap" if threads() > 1 else "Map") and hidden[1].class_name() == "Map"
+    assert built[None].block.threads == {"interval": threads(), "node": 1}
+    assert set(Problem(task, model=model, compiled=False).nlp(False).block.threads.values()) == {1}  # the midpoint rule's
+    x = Problem(task, model=model, transcription=scheme).initial_point()
+    x = x + 0.01 * rng.standard_normal(x.size)
+    p = Problem(task, model=model, transcription=scheme).numbers()["p"]
+    lam_g = rng.standard_normal(built[1].block.ng)
+    values = {n: [np.array(v) for v in (*nlp.block.options["jac_g"](x, p), nlp.block.options["hess_lag"](x, p, 1.0, lam_g))]
+              for n, nlp in built.items()}
+    assert all(np.array_equal(a, b) for a, b in zip(values[None], values[1]))
+    with pytest.raises(ValueError, match="parallel must be a number of threads"):
+        Problem(task, model=model, transcription=scheme, parallel=0)
 
 
 @pytest.mark.solve

@@ -224,7 +224,8 @@ def execute(task, settings: dict, guess=None, model=None) -> tuple[dict, object]
         if key not in _PROBLEMS:
             ipopt = {"max_iter": int(s["max_iter"])} if s.get("max_iter") else None
             _PROBLEMS[key] = Problem(solved, robot_model, transcription=s["transcription"], contacts=s["contacts"],
-                                     inactive=s["inactive"], ipopt=ipopt, budget_rows=len(budgets))
+                                     inactive=s["inactive"], ipopt=ipopt, budget_rows=len(budgets),
+                                     parallel=1)  # a worker per core already
         problem = _PROBLEMS[key]
         if s.get("perturb"):
             guess = perturbed_guess(solved, problem.model, s["perturb"]["seed"], float(s["perturb"]["scale"]))

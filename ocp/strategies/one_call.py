@@ -28,7 +28,7 @@ def solve(
     solver: str = "ipopt",
     fatrop: dict | None = None,
     compiled: bool = True,
-    parallel: int = 1,
+    parallel: int | None = None,
     warm_start: bool = False,
     transcription="midpoint",
     fidelity: bool = True,

@@ -265,7 +265,8 @@ class ImplicitStage(Stage):
                                {**self.newton, "error_on_fail": False})
         k = newton(functions["guess"](z, p, d), zpd)
         solved = ca.norm_inf(functions["residual"](k, zpd)) <= UNSOLVED  # False for NaN too
-        return z, p, d, ca.if_else(solved, k, ca.DM.nan(k.sparsity()), True)
+        # Not short-circuited: casadi's short-circuit branches would run Newton's method again.
+        return z, p, d, ca.if_else(solved, k, ca.DM.nan(k.sparsity()), False)
 
 
 class _Remembered(ca.Callback):

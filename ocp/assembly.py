@@ -153,6 +153,11 @@ class Stage:
 UNSOLVED = 1e-6
 
 
+def threads() -> int:
+    """The cores this process may run on: the threads of an implicit stage's calls by default."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 @dataclass
 class ImplicitStage(Stage):
     """A stage whose constraints and cost also read hidden unknowns ``k``, fixed by ``r(k, z, p, d) = 0``
@@ -310,11 +315,6 @@ class _Remembered(ca.Callback):
 
     def get_reverse(self, nadj, name, inames, onames, opts):
         return _renamed(self.function.reverse(nadj), name, inames, onames, opts)
-
-
-def threads() -> int:
-    """The cores this process may run on: the threads of an implicit stage's calls by default."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def _renamed(function: ca.Function, name, inames, onames, opts) -> ca.Function:

@@ -250,6 +250,18 @@ def _count_the_solves(problem, nlp, remembered, calls, rng):
     assert all(np.array_equal(a, b) for a, b in zip(everything(moved), other)) and len(calls) == 3
 
 
+def test_an_interval_runs_newtons_method_once(pendulum):
+    """The unknowns' Function calls the rootfinder once and has no branch: casadi's
+    short-circuiting if_else (NaN where unsolved) ran Newton's method a second time in its branch."""
+    model, task = pendulum
+    problem = Problem(task, model=model, transcription=MultipleShooting(substeps=1, integrator="radau"),
+                      compiled=False)
+    unknowns = problem.nlp(False).block.functions["interval"]["unknowns"]
+    called = [unknowns.instruction_MX(i).which_function().class_name() for i in range(unknowns.n_instructions())
+              if unknowns.instruction_id(i) == ca.OP_CALL]
+    assert called.count("Newton") == 1 and "Switch" not in called, called
+
+
 def test_an_implicit_stages_pieces_run_on_every_core_by_default_with_the_serial_numbers(pendulum, rng):
     """parallel=None threads the implicit intervals (their Newton solves) and nothing else; the
     values are the serial ones."""

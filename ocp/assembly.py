@@ -400,6 +400,9 @@ class BlockNLP:
         self.functions = {s.name: s.solving((functions or {}).get(s.name) or s.functions()) for s in stages}
         self._remembered = []
         self.threads = {}  # stage name -> threads of its mapped calls
+        #: Whether a stage solves for hidden unknowns, whose values are NaN where Newton's method
+        #: finds none (by design: the solver cuts its step back).
+        self.implicit = any("unknowns" in fn for fn in self.functions.values())
         lam_f = ca.MX.sym("lam_f")
         n_rows = int(sum(s.g.numel() * s.count for s in stages))
         order = np.arange(n_rows) if row_order is None else np.asarray(row_order, dtype=np.int64)

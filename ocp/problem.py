@@ -118,6 +118,8 @@ class NLP:
             return self.solvers[key]
         quiet = not options["ipopt"].get("print_level")  # Ipopt's own lines show the progress otherwise
         shown = {"iteration_callback": self.progress} if self.progress is not None and quiet else {}
+        if self.block.implicit:  # an unsolved interval's NaN is a trial point Ipopt backs off from, not news
+            shown["show_eval_warnings"] = False
         solver = ca.nlpsol(name, "ipopt", self.block.problem, {**options, **self.block.options, **shown})
         if keep:
             self.solvers[key] = solver

@@ -14,6 +14,7 @@ import robot
 from ocp import fidelity
 from ocp.assembly import threads
 from ocp.humanoid import humanoid_task
+from ocp.inputs import Guess
 from ocp.problem import Problem
 from ocp.transcriptions import MultipleShooting, transcription
 
@@ -260,6 +261,20 @@ def test_an_interval_runs_newtons_method_once(pendulum):
     called = [unknowns.instruction_MX(i).which_function().class_name() for i in range(unknowns.n_instructions())
               if unknowns.instruction_id(i) == ca.OP_CALL]
     assert called.count("Newton") == 1 and "Switch" not in called, called
+
+
+def test_a_solve_through_unsolved_intervals_prints_no_nan_warnings(pendulum, capfd):
+    """Where Newton's method finds no stages the interval is NaN by design: Ipopt backs off, and
+    casadi's evaluation warnings would read as a failure."""
+    model, task = pendulum
+    problem = Problem(task, model=model, transcription=MultipleShooting(substeps=1, integrator="radau"),
+                      compiled=False, ipopt={"max_iter": 3})
+    blocks = problem.solve(pseudo_static=False).blocks()
+    blocks["u"] = np.full_like(blocks["u"], 1e9)  # torques no step of a second survives
+    capfd.readouterr()
+    result = problem.solve(guess=Guess(blocks=blocks), pseudo_static=False)
+    assert not result.success and result.status == "Invalid_Number_Detected"
+    assert "NaN detected" not in "".join(capfd.readouterr())
 
 
 def test_an_implicit_stages_pieces_run_on_every_core_by_default_with_the_serial_numbers(pendulum, rng):

@@ -282,15 +282,15 @@ def test_an_implicit_stages_pieces_run_on_every_core_by_default_with_the_serial_
     values are the serial ones."""
     model, task = pendulum
     scheme = MultipleShooting(substeps=1, integrator="radau")
-    built = {n: Problem(task, model=model, transcription=scheme, compiled=False, parallel=n).nlp(False)
-             for n in (None, 1)}
+    problems = {n: Problem(task, model=model, transcription=scheme, compiled=False, parallel=n) for n in (None, 1)}
+    built = {n: problem.nlp(False) for n, problem in problems.items()}
     hidden = {n: next(r for r in nlp.block._remembered if r is not None).function for n, nlp in built.items()}
     assert hidden[None].class_name() == ("ThreadMap" if threads() > 1 else "Map") and hidden[1].class_name() == "Map"
     assert built[None].block.threads == {"interval": threads(), "node": 1}
     assert set(Problem(task, model=model, compiled=False).nlp(False).block.threads.values()) == {1}  # the midpoint rule's
-    x = Problem(task, model=model, transcription=scheme).initial_point()
+    x = problems[1].initial_point()
     x = x + 0.01 * rng.standard_normal(x.size)
-    p = Problem(task, model=model, transcription=scheme).numbers()["p"]
+    p = problems[1].numbers()["p"]
     lam_g = rng.standard_normal(built[1].block.ng)
     values = {n: [np.array(v) for v in (*nlp.block.options["jac_g"](x, p), nlp.block.options["hess_lag"](x, p, 1.0, lam_g))]
               for n, nlp in built.items()}

@@ -190,8 +190,7 @@ def with_foot(task: Task, **changes) -> Task:
     that keeps the ankle's force inside a smaller friction cone than the floor's)."""
     if foot_of(task) is None:
         raise ValueError(f"task {task.name!r} has no feet to change")
-    return replace(task, constraints=tuple(replace(t, foot=replace(t.foot, **changes)) if isinstance(t, FootConstraint)
-                                           else t for t in task.constraints))
+    return _each_foot(task, lambda t: replace(t, foot=replace(t.foot, **changes)))
 
 
 def with_foot_margin(task: Task, margin: float) -> Task:
@@ -199,5 +198,9 @@ def with_foot_margin(task: Task, margin: float) -> Task:
     inside the sole (a plan for a real foot); ``task`` itself if it has no feet."""
     if foot_of(task) is None:
         return task
-    return replace(task, constraints=tuple(replace(t, margin=margin) if isinstance(t, FootConstraint) else t
-                                           for t in task.constraints))
+    return _each_foot(task, lambda t: replace(t, margin=margin))
+
+
+def _each_foot(task: Task, change) -> Task:
+    """``task`` with ``change`` applied to every :class:`FootConstraint` of its constraints."""
+    return replace(task, constraints=tuple(change(t) if isinstance(t, FootConstraint) else t for t in task.constraints))

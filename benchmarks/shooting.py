@@ -12,9 +12,10 @@ For each task (Pinocchio backend, PS+D, augmented, minimal, N = 100), side by si
 - Hermite-Simpson at N = 100 (median of --repeats);
 - direct multiple shooting at N = 100 with each of --integrators and its default sub-steps
   (RK4: steps of at most 0.8 ms, for stability; Radau IIA: of at most 50 ms, for accuracy),
-  --ms-repeats runs each, its intervals on every core (the default), and the Radau IIA again
-  on one thread (the same iterates: what the threads gain). An RK4 solve takes 15 to 60 minutes here: without rk4 in
-  --integrators its cell is copied from the section already in the output file (marked).
+  --ms-repeats runs each, its intervals on every core (the default); the Radau IIA with the
+  intervals its steps take inaccurately from the midpoint solution halved first (the default,
+  ``split_tol``), and again on the task's grid. An RK4 solve takes 15 to 60 minutes here: without
+  rk4 in --integrators its cell is copied from the section already in the output file (marked).
 
 Every cell: iterations / Ipopt time (both phases) / largest interval re-integration error
 (mrad, CVODES: ``ocp.fidelity``). Prints the table and writes its section of --out.
@@ -58,9 +59,9 @@ from sections import BENCHMARKS, machine, write_section  # noqa: E402
 RK4_REAL_LIMIT = 2.785
 SECTION = "shooting"
 HEADER = ["task", "\\|lambda\\| (1/s)", "RK4 step limit (ms)", "midpoint N = 100", "midpoint refined (intervals)",
-          "Hermite-Simpson N = 100", "multiple shooting RK4 (sub-steps)", "multiple shooting Radau IIA (steps)",
-          "Radau serial", "Radau / midpoint", "Radau / refined", "cost: midpoint / HS / Radau",
-          "midpoint on every core"]
+          "Hermite-Simpson N = 100", "multiple shooting RK4 (sub-steps)",
+          "multiple shooting Radau IIA (steps, intervals)", "Radau, grid not halved", "Radau / midpoint",
+          "Radau / refined", "cost: midpoint / HS / Radau / not halved", "midpoint on every core"]
 
 
 def stiffest(model, result) -> float:
@@ -139,21 +140,21 @@ def main() -> int:
             shooting[integrator] = (result, seconds, problem.scheme.substeps)
             print(f"  {integrator}: {result.summary()}; build {time.perf_counter() - t0 - seconds:.1f} s",
                   flush=True)
-        serial = None
-        if "radau" in shooting:  # the same iterates on one thread: what the threads gain
-            problem = Problem(task, model, transcription=MultipleShooting(), parallel=1)
+        whole = None
+        if "radau" in shooting:  # on the task's grid: what halving the inaccurate intervals changes
+            problem = Problem(task, model, transcription=MultipleShooting(split_tol=None))
             problem.nlp(False)
-            serial, t_serial = measured(problem, model, args.ms_repeats)
-            print(f"  radau, serial: {serial.summary()}", flush=True)
+            whole, t_whole = measured(problem, model, args.ms_repeats)
+            print(f"  radau, grid not halved: {whole.summary()}", flush=True)
         rk4 = (cell(*shooting["rk4"][:2], f" ({shooting['rk4'][2]})") if "rk4" in shooting
                else earlier.get(name, "no earlier run") + " †")
         radau, t_radau, steps = shooting["radau"] if "radau" in shooting else (None, None, None)
-        costs = [r.total_cost for r in (reference, hs, radau) if r is not None]
+        costs = [r.total_cost for r in (reference, hs, radau, whole) if r is not None]
         lines.append("| " + " | ".join([
             name, f"{lam:.0f}", f"{1000 * RK4_REAL_LIMIT / lam:.2f}", cell(reference, t_mid),
             cell(refined, t_refined, f" ({refined.definition.N})"), cell(hs, t_hs), rk4,
-            cell(radau, t_radau, f" ({steps})") if radau else "not run",
-            f"{serial.iterations} / {t_serial:.1f} s" if serial else "",
+            cell(radau, t_radau, f" ({steps}, {radau.definition.N})") if radau else "not run",
+            cell(whole, t_whole) if whole else "",
             f"{t_radau / t_mid:.0f}x" if radau else "", f"{t_radau / t_refined:.1f}x" if radau else "",
             " / ".join(f"{c:.0f}" for c in costs), f"{t_threaded:.2f} s"]) + " |")
         print(lines[-1], flush=True)
@@ -204,10 +205,13 @@ def write(args, lines: list[str]) -> None:
         f"error (mrad, CVODES). Midpoint and Hermite-Simpson: median time of {args.repeats}; refined: every "
         f"round, once; multiple shooting: median of {args.ms_repeats}, with its sub-steps per interval in "
         "parentheses (RK4: steps of at most 0.8 ms for stability; Radau IIA, 3 stages: of at most 50 ms, "
-        f"chosen for accuracy), its intervals on {threads()} threads (the default: every core on an implicit "
-        "integrator's pieces), and again on one (Radau serial); the collocation schemes serial (their default: "
-        "threads slow their cheap pieces: the last column, the midpoint rule's Ipopt time with them, median of "
-        f"{args.repeats}). † RK4 not re-run: its cell is the earlier run's, from this file.",
+        "chosen for accuracy) and, for Radau IIA, its intervals: each of the 100 whose steps, run from the "
+        f"midpoint solution that starts it, miss CVODES by more than split_tol = {MultipleShooting().split_tol:g} "
+        "rad is halved first (the default), and again on the task's 100 intervals (split_tol=None: grid not "
+        f"halved); its intervals on {threads()} threads (the default: every core on an implicit integrator's "
+        "pieces), the collocation schemes serial (their default: threads slow their cheap pieces: the last "
+        f"column, the midpoint rule's Ipopt time with them, median of {args.repeats}). "
+        "† RK4 not re-run: its cell is the earlier run's, from this file.",
         "",
         "| " + " | ".join(HEADER) + " |",
         "| " + " | ".join("---" for _ in HEADER) + " |",

@@ -170,6 +170,9 @@ class Result:
 
     def summary(self) -> str:
         phases = " + ".join(f"{p.name} {p.iterations} it {p.wall_time:.2f} s ({p.status})" for p in self.phases)
+        halved = self.options.get("halved")
+        if halved:  # multiple shooting's inaccurate intervals, halved before its dynamic phase
+            phases += f" on {self.options.get('N')} intervals ({halved['halved']} of {halved['intervals']} halved)"
         total = self.total_cost
         shares = ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in self.costs.items()) if total else ""
         v = self.validation

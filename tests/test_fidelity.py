@@ -200,7 +200,7 @@ def test_another_robot_needs_its_model_and_integrators_are_built_once(pendulum, 
         fidelity.check(exact_swing)
     fidelity.check(exact_swing, model=pendulum)
     sim = fidelity.simulator(pendulum, ())  # the one the check built
-    assert 30 in sim.maps  # its map over the 30 intervals, kept
+    assert (sim.integrator.name(), 30) in sim.maps  # its map over the 30 intervals, kept
     fidelity.check(exact_swing, model=pendulum)
     assert fidelity.simulator(pendulum, ()) is sim
     quick = fidelity.check(exact_swing, model=pendulum, open_loop=False)

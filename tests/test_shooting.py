@@ -46,6 +46,10 @@ def test_a_longer_horizon_than_built_for_is_refused():
     ({"max_step": -1e-3}, "max_step must be a positive time"),
     ({"steps": 3}, "transcription 'multiple_shooting': .*steps"),
     ({"integrator": "euler"}, "unknown integrator 'euler'; choose one of rk4, radau"),
+    ({"split_tol": 0.0}, "split_tol must be a positive angle in rad or None"),
+    ({"split_tol": float("nan")}, "split_tol must be a positive angle in rad or None"),
+    ({"split_tol": True}, "split_tol must be a positive angle in rad or None"),
+    ({"integrator": "rk4", "split_tol": 1e-3}, "for the radau integrator; got 0.001 for rk4"),
 ])
 def test_bad_options_are_named(options, message):
     with pytest.raises(ValueError, match=message):
@@ -144,6 +148,57 @@ def test_radau_error_falls_as_the_fifth_power_of_the_step(pendulum, rng):
     exact = _interval(model, task, 256)(q0, v0, u)  # RK4's error there is below 1e-13
     coarse, fine = (np.abs(_interval(model, task, n, "radau")(q0, v0, u) - exact).max() for n in (2, 4))
     assert 24 < coarse / fine < 40  # 2^5 = 32 for the 3-stage Radau IIA method (order 5)
+
+
+def test_radau_errors_are_each_intervals_radau_steps_against_cvodes(pendulum):
+    """fidelity.radau_errors (casadi's collocation integrator) against the scheme's own Radau IIA
+    intervals (their continuity constraint) and CVODES, from each interval's start on the midpoint
+    rule's plan; two steps per interval are far closer than one."""
+    model, task = pendulum
+    plan = Problem(task, model).solve(pseudo_static=False)
+    assert MultipleShooting(integrator="rk4").split_tol is None  # RK4's steps are set by stability
+    sim = fidelity.simulator(model, ())
+    dt = task.T / task.N
+    errors = {}
+    for steps in (1, 2):
+        errors[steps] = fidelity.radau_errors(plan, model, steps=steps)
+        ours = _interval(model, task, steps, "radau")
+        for i in range(task.N):
+            cvodes = sim.run(np.concatenate([plan.q[i], plan.v[i]]), np.concatenate([plan.u[i], plan.u[i], np.array(
+                [task.contact.values()[k] for k in robot.contact.ContactModel.names()]), [dt]]))
+            assert errors[steps][i] == pytest.approx(np.abs(ours(plan.q[i], plan.v[i], plan.u[i])[:2] - cvodes[:2]).max(),
+                                                     rel=1e-6, abs=1e-9)  # Newton and CVODES tolerances
+    assert errors[2].max() < errors[1].max() / 10
+    with pytest.raises(ValueError, match="steps must be a positive integer"):
+        fidelity.radau_errors(plan, model, steps=0)
+
+
+@pytest.mark.solve
+def test_ocp_solve_halves_the_intervals_whose_radau_step_misses_cvodes(pendulum):
+    """With split_tol at the median of the errors of the scheme's Radau steps (2 per interval of
+    67 ms) on the midpoint rule's plan, about half the intervals are halved before the shooting's
+    dynamic phase: exactly those above it, each at its middle; the plan is solved on that grid.
+    split_tol=None keeps the task's grid."""
+    import ocp
+
+    model, task = pendulum
+    plan = Problem(task, model).solve(pseudo_static=False)
+    steps = Problem(task, model, transcription=MultipleShooting()).scheme.substeps
+    errors = fidelity.radau_errors(plan, model, steps=steps)
+    tol = float(np.median(errors))
+    over = np.flatnonzero(errors > tol)
+    assert 0 < over.size < task.N
+    result = ocp.solve(task, model=model, transcription=MultipleShooting(split_tol=tol), pseudo_static=False,
+                       fidelity=False)
+    assert result.success and result.options["halved"] == {"tol": tol, "intervals": task.N, "halved": over.size,
+                                                           "largest_error": pytest.approx(errors.max())}
+    expected = np.sort(np.concatenate([plan.t, 0.5 * (plan.t[over] + plan.t[over + 1])]))
+    np.testing.assert_allclose(result.t, expected, atol=1e-12)
+    assert result.options["N"] == task.N + over.size
+    assert f"on {task.N + over.size} intervals ({over.size} of {task.N} halved)" in result.summary()
+    kept = ocp.solve(task, model=model, transcription=MultipleShooting(split_tol=None), pseudo_static=False,
+                     fidelity=False)
+    assert kept.success and "halved" not in kept.options and len(kept.t) == task.N + 1
 
 
 def _dense(sparsity, nonzeros):
@@ -345,7 +400,7 @@ def test_its_plans_are_what_the_dynamics_produce(pendulum, integrator, faithful)
     assert loaded_scheme.substeps == Problem(task, model=model, transcription=scheme).scheme.substeps
 
 
-@pytest.mark.parametrize("option, value", [("--substeps", "8"), ("--integrator", "rk4")])
+@pytest.mark.parametrize("option, value", [("--substeps", "8"), ("--integrator", "rk4"), ("--split-tol", "1e-3")])
 def test_shooting_options_without_multiple_shooting_are_bad_input(tmp_path, option, value):
     out = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", "standing_to_supine", option, value,
                           "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)

@@ -27,6 +27,11 @@ def _start_scheme(text: str):
     return text
 
 
+def _split_tol(text: str):
+    """--split-tol: an angle in rad, or none."""
+    return "none" if text == "none" else _positive_float(text)
+
+
 def add_parser(sub) -> None:
     from ocp.strategies import one_call
 
@@ -64,6 +69,10 @@ def add_parser(sub) -> None:
     solve.add_argument("--substeps", type=_positive_int, default=None,
                        help="multiple_shooting: integrator steps per interval (default: steps of at most "
                             + ", ".join(f"{1000 * step:g} ms for {name}" for name, step in MAX_STEP.items()) + ")")
+    solve.add_argument("--split-tol", type=_split_tol, default=None, metavar="TOL",
+                       help="multiple_shooting with radau: halve each interval whose steps re-integrate the "
+                            "midpoint rule's solution that starts the shooting further than TOL rad from CVODES; "
+                            f"none: never (default {MultipleShooting().split_tol:g})")
     solve.add_argument("--solver", choices=SOLVERS, default=defaults["solver"],
                        help="the NLP solver: ipopt (MUMPS on the whole KKT matrix) or fatrop (a Riccati recursion "
                             "over the stages, for midpoint, multibody and multiple_shooting; converges on fewer "
@@ -101,10 +110,13 @@ def run(args: argparse.Namespace) -> int:
     from ocp import catalog, strategies
     from ocp.transcriptions import transcription
 
-    options = {k: v for k, v in (("substeps", args.substeps), ("integrator", args.integrator)) if v is not None}
+    options = {k: v for k, v in (("substeps", args.substeps), ("integrator", args.integrator),
+                                 ("split_tol", args.split_tol)) if v is not None}
     if options and args.transcription != "multiple_shooting":
-        raise ValueError(f"--{next(iter(options))} applies to --transcription multiple_shooting, not "
-                         f"{args.transcription}")
+        raise ValueError(f"--{next(iter(options)).replace('_', '-')} applies to --transcription multiple_shooting, "
+                         f"not {args.transcription}")
+    if options.get("split_tol") == "none":
+        options["split_tol"] = None
     scheme = transcription(args.transcription, **options)
     task, model = catalog.resolve(args.task, backend=args.backend)  # a bad task is named before --out is touched
     if args.foot_margin is not None:

@@ -5,7 +5,7 @@
 controller, with pushes, into a Result.
 """
 
-from ocp.fidelity.check import DRIFT_THRESHOLD, check, result_model, summary
+from ocp.fidelity.check import DRIFT_THRESHOLD, check, radau_errors, result_model, summary
 from ocp.fidelity.integrator import MAX_NUM_STEPS, simulator
 
-__all__ = ["DRIFT_THRESHOLD", "MAX_NUM_STEPS", "check", "result_model", "simulator", "summary"]
+__all__ = ["DRIFT_THRESHOLD", "MAX_NUM_STEPS", "check", "radau_errors", "result_model", "simulator", "summary"]

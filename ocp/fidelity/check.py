@@ -76,6 +76,64 @@ def _controls(result) -> np.ndarray:
     return np.hstack([u0, u1])
 
 
+def _intervals(result, model, rtol, atol, max_num_steps, compiled):
+    """The model, the points carrying forces, the cached CVODES integrator and every interval's
+    start state x0 (N, 2 nq) and parameters p (N, np) of ``result``."""
+    task = result.definition
+    if task is None:
+        raise ValueError(f"the Result of {result.task!r} has no task definition (schema 1): it cannot be checked")
+    model = result_model(result, model)
+    force_points = contact_points(model, task, result.options.get("inactive", "minimal")).force_points
+    compiled = bool(result.options.get("compiled", True)) if compiled is None else bool(compiled)
+    sim = simulator(model, force_points, rtol, atol, max_num_steps, compiled=compiled)
+    t, q, v = np.asarray(result.t, float), np.asarray(result.q, float), np.asarray(result.v, float)
+    N = q.shape[0] - 1
+    contact = np.array([task.contact.values()[k] for k in ContactModel.names()])
+    p = np.hstack([_controls(result), np.tile(contact, (N, 1)), np.diff(t)[:, None]])
+    return model, force_points, sim, np.hstack([q[:-1], v[:-1]]), p
+
+
+def _ends(mapped, one, x0: np.ndarray, p: np.ndarray, max_num_steps: int) -> tuple[np.ndarray, list]:
+    """Every interval's end state by ``mapped`` in one call, else one by one with ``one`` (an
+    integrator that fails on one interval stops the mapped call): NaN and {interval, reason}
+    where it failed."""
+    ends = np.full(x0.shape, np.nan)
+    failures = []
+    try:
+        ends[:] = np.array(mapped(x0=x0.T, p=p.T)["xf"]).T
+    except RuntimeError:
+        for i in range(x0.shape[0]):
+            try:
+                ends[i] = np.array(one(x0=x0[i], p=p[i])["xf"]).ravel()
+            except RuntimeError as err:
+                failures.append({"interval": i, "reason": failure_reason(err, max_num_steps)})
+    return ends, failures
+
+
+def radau_errors(result, model=None, steps: int = 1, stages: int = 3, rtol: float = 1e-8,
+                 atol: float = 1e-10) -> np.ndarray:
+    """How far ``steps`` equal steps of the ``stages``-stage Radau IIA method take each interval of
+    ``result`` from where CVODES takes it, both from the interval's start state (q_i, v_i) with its
+    torques: (N,) rad, the largest joint's (inf where either integration failed).
+
+    Multiple shooting's intervals run that method; ``ocp.solve`` measures it on the midpoint
+    rule's solution that starts the shooting, and halves the intervals it finds inaccurate
+    (:func:`ocp.strategies.coarse.scheme_start`).
+    """
+    for name, value in (("steps", steps), ("stages", stages)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"radau_errors: {name} must be a positive integer, got {value!r}")
+    model, _, sim, x0, p = _intervals(result, model, rtol, atol, MAX_NUM_STEPS, None)
+    N, nq = x0.shape[0], x0.shape[1] // 2
+    reference = _ends(sim.mapped(N), sim.integrator, x0, p, MAX_NUM_STEPS)[0]
+    radau = sim.radau(int(steps), int(stages))
+    ends = _ends(sim.mapped(N, radau), radau, x0, p, MAX_NUM_STEPS)[0]
+    with np.errstate(invalid="ignore"):
+        errors = np.abs(ends[:, :nq] - reference[:, :nq]).max(axis=1)
+    errors[~np.isfinite(errors)] = np.inf
+    return errors
+
+
 def _percentile(values: np.ndarray, pct: float) -> float:
     # "higher": an actual value (no interpolation between inf and a number)
     return float(np.percentile(values, pct, method="higher")) if values.size else math.nan
@@ -136,32 +194,10 @@ def check(result, model=None, rtol: float = 1e-8, atol: float = 1e-10, drift_thr
     if lost_threshold < drift_threshold:
         raise ValueError(f"lost_threshold {lost_threshold:g} rad is below drift_threshold {drift_threshold:g} rad: "
                          "the open loop would stop before it could drift")
-    task = result.definition
-    if task is None:
-        raise ValueError(f"the Result of {result.task!r} has no task definition (schema 1): it cannot be checked")
-    model = result_model(result, model)
-    inactive = result.options.get("inactive", "minimal")
-    force_points = contact_points(model, task, inactive).force_points
-    compiled = bool(result.options.get("compiled", True)) if compiled is None else bool(compiled)
-    sim = simulator(model, force_points, rtol, atol, max_num_steps, compiled=compiled)
+    model, force_points, sim, x0, p = _intervals(result, model, rtol, atol, max_num_steps, compiled)
     t, q, v = np.asarray(result.t, float), np.asarray(result.q, float), np.asarray(result.v, float)
     N, nq = q.shape[0] - 1, q.shape[1]
-    dt = np.diff(t)
-    contact = np.array([task.contact.values()[k] for k in ContactModel.names()])
-    p = np.hstack([_controls(result), np.tile(contact, (N, 1)), dt[:, None]])  # (N, np)
-    x0 = np.hstack([q[:-1], v[:-1]])
-
-    # Every interval from the plan's start state: one mapped call, else one by one.
-    ends = np.full((N, 2 * nq), np.nan)
-    failures = []
-    try:
-        ends[:] = np.array(sim.mapped(N)(x0=x0.T, p=p.T)["xf"]).T
-    except RuntimeError:
-        for i in range(N):
-            try:
-                ends[i] = sim.run(x0[i], p[i])
-            except RuntimeError as err:
-                failures.append({"interval": i, "reason": failure_reason(err, max_num_steps)})
+    ends, failures = _ends(sim.mapped(N), sim.integrator, x0, p, max_num_steps)
     with np.errstate(invalid="ignore"):
         angle = np.abs(ends[:, :nq] - q[1:]).max(axis=1)
         velocity = np.abs(ends[:, nq:] - v[1:]).max(axis=1)

@@ -49,21 +49,34 @@ class Integrator:
         # CVODES evaluates the ODE and its Jacobian thousands of times per interval: compiled, they
         # take about half the time of casadi's virtual machine (ocp.codegen caches the library on disk).
         none = ca.SX(0, 1)
-        dae = ca.Function("fidelity_dae", [s, x, ca.SX.sym("z", 0), p, ca.SX.sym("u", 0)],
-                          [dt * rhs, none, none, none], ca.dyn_in(), ca.dyn_out())
+        dae = self.dae = ca.Function("fidelity_dae", [s, x, ca.SX.sym("z", 0), p, ca.SX.sym("u", 0)],
+                                     [dt * rhs, none, none, none], ca.dyn_in(), ca.dyn_out())
         if compiled:
             dae = compile_functions({"fidelity": {"dae": dae, "jac": dae.jacobian()}})["fidelity"]["dae"]
         options = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
                    "disable_internal_warnings": True}
         self.integrator = ca.integrator("fidelity", "cvodes", dae, 0.0, 1.0, options)
-        self.maps: dict[int, ca.Function] = {}
+        self.maps: dict = {}  # the Radau integrators by name, the maps by (integrator, N)
 
-    def mapped(self, N: int) -> ca.Function:
-        """The integrator over N intervals at once, on the machine's cores (each interval is
-        independent)."""
-        if N not in self.maps:
-            self.maps[N] = self.integrator.map(N, "thread", min(N, os.cpu_count() or 1))
-        return self.maps[N]
+    def mapped(self, N: int, integrator: ca.Function | None = None) -> ca.Function:
+        """``integrator`` (None: the CVODES one) over N intervals at once, on the machine's cores
+        (each interval is independent)."""
+        integrator = self.integrator if integrator is None else integrator
+        key = (integrator.name(), N)
+        if key not in self.maps:
+            self.maps[key] = integrator.map(N, "thread", min(N, os.cpu_count() or 1))
+        return self.maps[key]
+
+    def radau(self, steps: int, stages: int) -> ca.Function:
+        """The unit interval by ``steps`` equal steps of the ``stages``-stage Radau IIA method
+        (casadi's collocation integrator: multiple shooting's implicit intervals by another
+        implementation), with the inputs and outputs of the CVODES one."""
+        name = f"radau_{int(stages)}_stages_{int(steps)}_steps"
+        if name not in self.maps:
+            self.maps[name] = ca.integrator(name, "collocation", self.dae, 0.0, 1.0,
+                                            {"collocation_scheme": "radau", "interpolation_order": int(stages),
+                                             "number_of_finite_elements": int(steps)})
+        return self.maps[name]
 
     def run(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """One interval: the state (2 nq) at its end."""

@@ -5,6 +5,11 @@ problem started from its solution.
 scheme first: multiple shooting's dynamic phase starts from the midpoint rule's dynamic solution
 (``dynamic_start_scheme``) rather than from its pseudo-static one: a motion of nearly the same
 dynamics, from which the Radau IIA intervals take far fewer iterations (benchmarks/shooting.py).
+That solution also shows where one Radau IIA step per 50 ms interval is too inaccurate: each
+interval whose steps, from the solution's state and torques there, land further than the scheme's
+``split_tol`` from CVODES is halved before the shooting starts (more shooting nodes where the
+contacts make the motion fast; its solve took fewer iterations on three of the four tasks, and
+put every interval within 1 mrad, benchmarks/shooting.py).
 
 Coarse grids: on long grids the pseudo-static phase from the linear guess diverges (N = 2000; N = 1000
 converges), so ``ocp.solve`` starts grids of more than :data:`ocp.problem.LONG_GRID` intervals
@@ -22,10 +27,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from ocp import fidelity
 from ocp.inputs import Boundary, Guess, Values
 from ocp.problem import LONG_GRID, Problem
 from ocp.result import Result
-from ocp.strategies.refine import resampled
+from ocp.strategies.refine import resampled, split
+from ocp.transcriptions.multiple_shooting import RADAU_STAGES
 
 #: The blocks the full dynamics on a long grid take from the coarse solve (see the module).
 FROM_COARSE = ("q", "v", "u")
@@ -43,8 +50,11 @@ def scheme_start(problem: Problem, scheme=None, values: Values | None = None, bo
     """Solve ``problem``'s task with ``scheme`` (PS+D or D as ``pseudo_static`` says; None: the
     scheme's ``dynamic_start_scheme``), then ``problem`` (D) from its motion and torques.
 
-    Its phases lead the Result's phases (named ``<scheme>_...``); ``options["scheme_start"]`` is
-    its name. A failed first solve is the answer, never a start.
+    Intervals the scheme's integrator cannot take accurately from that solution are halved first
+    (a scheme with a ``split_tol``; see the module); ``options["halved"]`` then says how many,
+    of how many, and the largest error. Its phases lead the Result's phases (named
+    ``<scheme>_...``); ``options["scheme_start"]`` is its name. A failed first solve is the answer,
+    never a start.
     """
     scheme = getattr(problem.scheme, "dynamic_start_scheme", None) if scheme is None else scheme
     if scheme is None:
@@ -54,12 +64,34 @@ def scheme_start(problem: Problem, scheme=None, values: Values | None = None, bo
     first = cheap.solve(values, boundary, pseudo_static=pseudo_static)
     if not first.success:
         return first
-    guess = Guess(blocks={name: getattr(first, name) for name in FROM_COARSE})
+    problem, halved = _halved(problem, first)
+    start = first if halved is None else resampled(first, problem.task_with(values, boundary))
+    guess = Guess(blocks={name: getattr(start, name) for name in FROM_COARSE})
     result = problem.solve(values, boundary, guess, pseudo_static=False)
     name = cheap.scheme.name
     result.phases[:0] = [replace(ph, name=f"{name}_{ph.name}") for ph in first.phases]
     result.options["scheme_start"] = name
+    if halved is not None:
+        result.options["halved"] = halved
     return result
+
+
+def _halved(problem: Problem, start: Result) -> tuple[Problem, dict | None]:
+    """``problem`` on its grid with every interval halved whose integrator steps, run from
+    ``start``'s state and torques there, miss CVODES by more than the scheme's ``split_tol``
+    (multiple shooting's Radau IIA: :func:`ocp.fidelity.radau_errors`), and what was halved
+    ({tol, intervals, halved, largest_error}); ``problem`` and None when nothing is."""
+    scheme, task = problem.scheme, problem.task
+    tol = getattr(scheme, "split_tol", None)
+    if tol is None:
+        return problem, None
+    errors = fidelity.radau_errors(start, problem.model, steps=scheme.substeps, stages=RADAU_STAGES)
+    if not np.any(errors > tol):
+        return problem, None
+    grid = split(task.nodes, errors, tol, most=2)  # halves (more pieces were tried: no faster)
+    finer = task.with_options(N=grid.size - 1, grid=grid)
+    return problem.for_task(finer), {"tol": tol, "intervals": task.N, "halved": int(np.sum(errors > tol)),
+                                     "largest_error": float(errors.max())}
 
 
 def coarse_start(problem: Problem, intervals: int, values: Values | None = None, boundary: Boundary | None = None,

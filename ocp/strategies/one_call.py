@@ -51,8 +51,10 @@ def solve(
       "auto" (default): N // 10 on a uniform grid of more than :data:`ocp.problem.LONG_GRID`
       intervals unless ``refine`` or ``warm_start`` is given; None: none.
     - ``start_scheme``: a scheme whose solution (PS+D or D as ``pseudo_static`` says) starts
-      the dynamic phase (:func:`ocp.strategies.coarse.scheme_start`); "auto" (default): the
-      scheme's ``dynamic_start_scheme`` (multiple shooting's: the midpoint rule) unless
+      the dynamic phase (:func:`ocp.strategies.coarse.scheme_start`; multiple shooting's Radau IIA
+      intervals that its steps take inaccurately from that solution are halved first:
+      ``MultipleShooting(split_tol=...)``); "auto" (default): the scheme's
+      ``dynamic_start_scheme`` (multiple shooting's: the midpoint rule) unless
       ``coarse``, ``refine`` or ``warm_start`` is given; None: none.
     - ``refine``: refine the grid until every interval re-integrates within this many radians,
       on at most ``max_intervals`` (:func:`ocp.strategies.refine.refine`).

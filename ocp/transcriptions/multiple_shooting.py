@@ -1,4 +1,4 @@
-"""Direct multiple shooting with ERK4 (thesis Section 2.2): the one place it lives.
+"""Direct multiple shooting with ERK4 or Radau IIA (thesis Section 2.2): the one place it lives.
 
 States q, v at the N + 1 shooting nodes (the blocks q, v of the midpoint rule, so a solution of
 one starts the other); torques u constant on each interval. On interval i the forward dynamics
@@ -35,6 +35,9 @@ axis. The contact's friction law makes the humanoid's dynamics stiff (real eigen
 about -2900 1/s at the thesis's contact parameters), so each interval of 50 ms needs about 60
 sub-steps: by default the scheme takes the fewest that keep every step within ``max_step``
 (0.8 ms), settled from the task when the Problem is built (:meth:`MultipleShooting.for_task`).
+The implicit Radau IIA method is stable at any step: one step per interval of 50 ms, chosen for
+accuracy, and ``ocp.solve`` halves the intervals where that step is measured too inaccurate on
+the solution that starts the shooting (``split_tol``).
 
 Grids: ``nodes`` (t_0 ... t_N) and ``intervals``, whose times are the interval *start* times
 t_0 ... t_N-1, where ``forces``, ``base_reaction`` and ``constraints`` are evaluated and where u_i
@@ -71,6 +74,9 @@ RK4_B = (1 / 6, 1 / 3, 1 / 3, 1 / 6)
 #: stability (see :class:`MultipleShooting`), the implicit Radau IIA's from accuracy.
 MAX_STEP = {"rk4": 8e-4, "radau": 5e-2}
 RADAU_STAGES = 3  # Radau IIA of order 2 s - 1 = 5, stiffly accurate and L-stable
+#: rad: ``ocp.solve`` halves each interval whose Radau IIA steps take the midpoint rule's solution that
+#: starts the shooting further than this from CVODES (``MultipleShooting(split_tol=...)``).
+SPLIT_TOL = 5e-4
 #: Newton's method on the Radau stages: stop when the residual (N m) or the step is this small.
 NEWTON = {"abstol": 1e-9, "abstolStep": 1e-12, "max_iter": 50}
 
@@ -114,14 +120,22 @@ class MultipleShooting:
         along the reference motions at the thesis's contact parameters (``benchmarks/shooting.py``),
         hence h < 0.97 ms: 0.8 ms leaves a margin. Softer contact (larger xdot_ref, smaller kappa)
         allows longer steps. The Radau IIA method is stable for any step, so its default is set by
-        accuracy: one step per interval of 50 ms re-integrates within 0.16 to 1.4 mrad of CVODES on
-        the humanoid's four tasks (``benchmarks/shooting.py``).
+        accuracy: one step per interval of 50 ms, with the intervals where it is too inaccurate
+        halved (``split_tol``).
     path_at_substeps
         Also impose the path constraints at the start of every inner sub-step.
     integrator
         ``"rk4"``, the classical explicit Runge-Kutta method (the thesis's ERK4), or ``"radau"``,
         the implicit 3-stage Radau IIA method (order 5), its stages solved by Newton's method
         inside the interval's Functions.
+    split_tol
+        Radau IIA (default :data:`SPLIT_TOL`, rad): when ``ocp.solve`` starts the shooting from
+        the midpoint rule's solution (:func:`ocp.strategies.coarse.scheme_start`), it first halves
+        every interval whose steps, from that solution's state and torques there, land further
+        than this from CVODES (:func:`ocp.fidelity.radau_errors`). One step per 50 ms interval
+        re-integrated the humanoid's plans within 0.12 to 1.4 mrad, the worst where contacts make
+        the motion fast; with those intervals halved, within 1 mrad on all four tasks
+        (``benchmarks/shooting.py``). None: never (the grid as given).
     """
 
     name = "multiple_shooting"
@@ -135,9 +149,16 @@ class MultipleShooting:
     calls = "substep"
 
     def __init__(self, substeps: int | None = None, max_step: float | None = None, path_at_substeps: bool = False,
-                 *, integrator: str = "radau"):
+                 *, integrator: str = "radau", split_tol: float | None | str = "default"):
         if integrator not in MAX_STEP:
             raise ValueError(f"unknown integrator {integrator!r}; choose one of {', '.join(MAX_STEP)}")
+        if split_tol == "default":  # the explicit RK4's steps, set by stability, are far more accurate
+            split_tol = SPLIT_TOL if integrator == "radau" else None
+        if split_tol is not None and (integrator != "radau" or isinstance(split_tol, bool)
+                                      or not isinstance(split_tol, (int, float)) or not 0 < split_tol < np.inf):
+            raise ValueError(f"split_tol must be a positive angle in rad or None, for the radau integrator; got "
+                             f"{split_tol!r} for {integrator}")
+        self.split_tol = None if split_tol is None else float(split_tol)
         if substeps is not None and (not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool)
                                      or substeps < 1):
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
@@ -156,11 +177,11 @@ class MultipleShooting:
     @property
     def options(self) -> dict:
         return {"integrator": self.integrator, "substeps": self.substeps, "max_step": self.max_step,
-                "path_at_substeps": self.path_at_substeps}
+                "path_at_substeps": self.path_at_substeps, "split_tol": self.split_tol}
 
     def __repr__(self) -> str:
         return (f"MultipleShooting(substeps={self.substeps}, max_step={self.max_step}, "
-                f"path_at_substeps={self.path_at_substeps}, integrator={self.integrator!r})")
+                f"path_at_substeps={self.path_at_substeps}, integrator={self.integrator!r}, split_tol={self.split_tol})")
 
     @staticmethod
     def _longest_interval(task) -> float:

@@ -7,6 +7,10 @@ can start and end faster. Each task's process is run --repeats times, interleave
 cProfile splits the outside time into its parts (cProfile's own overhead inflates them: read the
 shares). Writes its section of BENCHMARKS.md.
 
+The processes run as a user's do: with Python's bytecode cache (a ``PYTHONDONTWRITEBYTECODE`` of
+the calling shell is dropped for them, and the first, warming run writes the cache), so that no
+run compiles the package's sources again.
+
     python benchmarks/process.py [--repeats 5] [--tasks TASK ...] [--before PATH]
 
 ``--before`` names another install's ``getup`` (a virtual environment with an earlier commit
@@ -54,9 +58,14 @@ sys.exit(code)
 """
 
 
+#: The children's environment: a user's, whose interpreter keeps compiled modules (without it every
+#: process compiles the package's ~70 modules again, about 0.15 s measured here).
+USER_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def timed(command: list[str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, env=USER_ENV)
     return time.perf_counter() - t0
 
 
@@ -68,7 +77,7 @@ def measure(getup: str, task: str, out: Path, repeats: int, floors: list) -> dic
     """Medians of ``repeats`` processes of ``getup solve task`` and one profiled run's parts."""
     python = str(Path(getup).with_name("python"))  # the interpreter of that install
     command = [getup, "solve", task, "--no-figures", "--quiet", "--out", str(out)]
-    subprocess.run(command, check=True, stdout=subprocess.DEVNULL)  # its derivative cache warm
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, env=USER_ENV)  # its caches warm
     wholes, ipopts = [], []
     for _ in range(repeats):
         floors.append(timed([python, "-c", "import numpy, casadi"]))
@@ -76,7 +85,7 @@ def measure(getup: str, task: str, out: Path, repeats: int, floors: list) -> dic
         ipopts.append(ipopt_time(out))
     # run from the output's folder: `python -c` puts the working directory first on sys.path
     done = subprocess.run([python, "-c", PROFILED, *command[1:]], check=True, capture_output=True, text=True,
-                          cwd=out)
+                          cwd=out, env=USER_ENV)
     line = next(ln for ln in done.stdout.splitlines() if ln.startswith("PARTS "))
     profiled = eval(line[len("PARTS "):])  # a dict literal this script's child printed
     return {"whole": statistics.median(wholes), "ipopt": statistics.median(ipopts),
@@ -114,7 +123,7 @@ def main() -> int:
         + (f" --before BEFORE/bin/getup --label {args.label}" if args.before else "")
         + f"` on {date.today().isoformat()}; {machine()}. "
         f"Each task's `getup solve TASK --no-figures --quiet` (default path: Pinocchio, PS+D, N = 100, the "
-        f"fidelity check included, the derivative cache warm) run {args.repeats} times"
+        f"fidelity check included, the derivative and bytecode caches warm) run {args.repeats} times"
         + (f", this commit's and {args.label}'s (another virtual environment) in turn" if args.before else "")
         + ", interleaved with the floor, a fresh `python -c \"import numpy, casadi\"`: "
         f"{floor:.2f} s (median of {len(floors)}). Medians; Ipopt from the Result's phases; outside = whole - Ipopt.",

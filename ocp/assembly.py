@@ -20,8 +20,10 @@ stages' gradient Function evaluated with p_j. Nothing new is differentiated or c
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -139,6 +141,17 @@ class Stage:
         """The Functions of (z, p, d) that :class:`BlockNLP` maps, from :meth:`functions` (compiled
         or not): those themselves."""
         return functions
+
+    def fingerprint(self) -> list[str] | None:
+        """What :meth:`functions` are made from, for a compiled library's key
+        (:func:`ocp.codegen.compile_functions`): the piece's own expressions (its eval Function,
+        serialized) and the code that derives grad, jac and hess from them (this module's source).
+        Serializing the derivatives themselves takes 30 times longer (27 ms a stage). None for a
+        stage that makes its Functions another way (an implicit stage): they are serialized."""
+        if type(self).functions is not Stage.functions:
+            return None
+        one = ca.Function(f"{self.name}_eval", [self.z, self.p, self.d], [self.g, self.c], ["z", "p", "d"], ["g", "c"])
+        return [type(self).__name__, one.serialize(), _derivation()]
 
     def readout(self, names=None) -> ca.Function:
         """All pieces at once: (Z (nz x count), p, D) -> each output (all, or ``names``), one
@@ -338,6 +351,12 @@ def _check_linear(stage: Stage, weights: np.ndarray) -> None:
             hidden is not None and ca.depends_on(hidden, w)):
         raise ValueError(f"stage {stage.name!r}: budgets need costs linear in their weights and constraints "
                          "without them")
+
+
+@functools.lru_cache(maxsize=None)
+def _derivation() -> str:
+    """This module's source: how a Stage's derivatives are made from its expressions."""
+    return Path(__file__).read_text()
 
 
 def _nonzeros(expr: ca.SX) -> ca.SX:

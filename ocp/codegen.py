@@ -2,7 +2,8 @@
 
 :func:`compile_functions` generates C for a set of casadi Functions, compiles it once into a
 shared library and loads the Functions back from it. The cache folder is keyed by the
-Functions' serialized form, so a warm cache needs neither code generation nor a compiler; each
+Functions' serialized form (or by what a stage's Functions are derived from: its fingerprint),
+so a warm cache needs neither code generation nor a compiler; each
 library is stored beside a checksum that also records its key, and is rebuilt (with a one-line
 warning) when it is missing, corrupt, moved or does not load.
 """
@@ -26,6 +27,8 @@ from pathlib import Path
 import casadi as ca
 from filelock import FileLock
 
+from robot.cache import cache_root
+
 # Bump when anything that shapes the library but is not hashed changes (codegen options, layout).
 SCHEMA = 1
 LIBRARY, CHECKSUM, LOCK = "stages.so", "stages.sha256", "lock"
@@ -34,27 +37,21 @@ _DISK_FULL = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT}
 _fallbacks: dict[str, Path] = {}  # unusable cache root -> this process's temporary cache
 
 
-def cache_root() -> Path:
-    """Where compiled stage derivatives are kept: $GETUP_CACHE or ~/.cache/getup."""
-    if os.environ.get("GETUP_CACHE"):
-        return Path(os.environ["GETUP_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "getup"
-
-
 def compile_functions(functions: dict[str, dict[str, ca.Function]], flags: tuple[str, ...] = ("-O1",),
-                      log=None) -> dict[str, dict[str, ca.Function]]:
+                      log=None, fingerprints: dict[str, list[str]] | None = None) -> dict[str, dict[str, ca.Function]]:
     """The same Functions, generated as C, compiled once into a shared library and loaded.
 
     The library is cached under :func:`cache_root` by a hash of the serialized Functions, the
     compiler flags, casadi's version and the platform, so a task compiles the first time it is
-    built and never again. ``eval`` stays an SX Function: it is cheap, and nlpsol differentiates
-    it once to report multipliers.
+    built and never again. ``fingerprints`` may stand in for a group's Functions in that hash:
+    what they are all made from, by code that is part of it (:meth:`ocp.assembly.Stage.fingerprint`),
+    cheaper to serialize than the derivatives. ``eval`` stays an SX Function: it is cheap, and
+    nlpsol differentiates it once to report multipliers.
     """
     compiled = [f for group in functions.values() for kind, f in group.items() if kind != "eval"]
     if not compiled:
         return functions
-    key = _key(functions, flags)
+    key = _key(functions, flags, fingerprints)
     root = cache_root()
     root = _fallbacks.get(str(root), root)
     loaded = _load(root / "ocp" / key / LIBRARY, key, compiled)
@@ -70,11 +67,15 @@ def compile_functions(functions: dict[str, dict[str, ca.Function]], flags: tuple
             for stage, group in functions.items()}
 
 
-def _key(functions, flags) -> str:
+def _key(functions, flags, fingerprints=None) -> str:
     """A hash of everything the library depends on, computed without generating any C."""
     h = hashlib.sha256()
     parts = [str(SCHEMA), ca.__version__, sys.platform, platform.machine(), *flags]
     for stage, group in functions.items():
+        given = (fingerprints or {}).get(stage)
+        if given is not None:  # (the Functions' names, which the library looks them up by, too)
+            parts += [stage, "fingerprint", *(f"{kind} {f.name()}" for kind, f in group.items()), *given]
+            continue
         for kind, f in group.items():
             if kind != "eval":
                 parts += [stage, kind, f.serialize()]

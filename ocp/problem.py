@@ -153,7 +153,7 @@ def _build(model, task, scheme, contacts, inactive, pseudo_static, compiled, par
     stages = scheme.stages(form, layout)
     functions = {stage.name: stage.functions() for stage in stages}
     if compiled:
-        functions = compile_functions(functions, log=log)
+        functions = compile_functions(functions, log=log, fingerprints={s.name: s.fingerprint() for s in stages})
     block = BlockNLP(layout.n_variables, form.spec.size, stages, functions, parallel=parallel, budget_rows=budget_rows,
                      weights=budgeting.weight_indices(form) if budget_rows else ())
     readouts = {stage.name: stage.readout() for stage in stages}

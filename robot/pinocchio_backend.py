@@ -15,13 +15,15 @@ extension's x and y rows are then the plane coordinates (e1, e2) of :class:`robo
 
 from __future__ import annotations
 
+import importlib.util
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
-import pinocchio as pin
 
+from robot import cache
 from robot.links import from_pinocchio
 from robot.model import Model
 from robot.params import HumanoidParams
@@ -39,6 +41,12 @@ from robot.urdf import (
     plane_gravity,
     read_urdf,
 )
+
+if TYPE_CHECKING:
+    import pinocchio as pin
+
+#: The sources whose code shapes a built Model: part of its cache key (:func:`_build`).
+_SOURCES = tuple(Path(__file__).with_name(f) for f in ("pinocchio_backend.py", "links.py", "model.py", "urdf.py"))
 
 
 def _native():
@@ -125,6 +133,8 @@ def humanoid(params: HumanoidParams | None = None) -> Model:
 
 def numeric_model(xml: str, gravity) -> pin.Model:
     """Numeric Pinocchio model of a URDF text with the given gravity."""
+    import pinocchio as pin
+
     model = pin.buildModelFromXML(xml)
     model.gravity.linear = np.asarray(gravity, dtype=float)
     return model
@@ -136,6 +146,8 @@ def default_gravity(chain: PlanarChain, source: str = "URDF") -> np.ndarray:
 
 
 def _parse(xml: str, source: str) -> pin.Model:
+    import pinocchio as pin  # here, not above: a model read from the cache needs no Pinocchio
+
     try:
         return pin.buildModelFromXML(xml)
     except (RuntimeError, ValueError) as err:
@@ -143,6 +155,20 @@ def _parse(xml: str, source: str) -> pin.Model:
 
 
 def _build(xml, points, gravity, name, source, urdf_path, params=None, limits=True) -> Model:
+    """The Model of a URDF text, built once (:func:`_construct`) and then read from the disk cache
+    (:func:`robot.cache.remembered`), keyed by the inputs, casadi's version, the compiled
+    extension's file and the sources of the code that builds it."""
+    spec = importlib.util.find_spec("robot._pinocchio_casadi")
+    native = Path(spec.origin).stat() if spec and spec.origin else None
+    parts = ["pinocchio model", xml, repr(tuple(points) if points is not None else None), repr(gravity), repr(name),
+             source, str(urdf_path), repr(params), repr(limits), ca.__version__,
+             repr((spec.origin, native.st_size, native.st_mtime_ns) if native else None),
+             *(path.read_bytes() for path in _SOURCES)]
+    return cache.remembered("models", parts, lambda: _construct(xml, points, gravity, name, source, urdf_path,
+                                                                params, limits))
+
+
+def _construct(xml, points, gravity, name, source, urdf_path, params, limits) -> Model:
     check_inertials(xml, source)
     joints = joint_limits(xml, source)
     revolute_xml = continuous_as_revolute(xml)

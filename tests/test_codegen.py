@@ -1,4 +1,5 @@
-"""The compiled-derivative cache: keyed without codegen, self-checking, and clear when it fails."""
+"""The disk caches: the compiled derivatives (keyed without codegen, self-checking, and clear when
+it fails) and the Pinocchio backend's models (read back without Pinocchio, rebuilt when unreadable)."""
 
 from __future__ import annotations
 
@@ -90,6 +91,33 @@ def test_key_follows_functions_and_flags():
     assert codegen._key(functions(), ("-O1",)) == codegen._key(functions(), ("-O1",))  # rebuilt: same key
     assert codegen._key(functions(2.0), ("-O1",)) != codegen._key(functions(), ("-O1",))
     assert codegen._key(functions(), ("-O2",)) != codegen._key(functions(), ("-O1",))
+
+
+def stage(scale: float = 1.0):
+    """functions()'s piece as an ocp.assembly.Stage, whose derivatives the Stage derives itself."""
+    from ocp.assembly import Stage
+
+    x, p, d = ca.SX.sym("x", 3), ca.SX.sym("p", 2), ca.SX.sym("d", 0)
+    g = scale * ca.sin(x) * p[0] + p[1] * x**2
+    return Stage("s", x, p, d, g, ca.sumsqr(g), np.arange(3).reshape(3, 1), np.zeros((0, 1)), np.zeros((3, 1)),
+                 np.zeros((3, 1)), {})
+
+
+def test_a_stage_is_keyed_by_its_expressions_and_the_code_that_derives_its_derivatives(cache, monkeypatch):
+    from ocp import assembly
+
+    def key(piece):
+        return codegen._key({"s": piece.functions()}, ("-O1",), {"s": piece.fingerprint()})
+
+    assert key(stage()) == key(stage())  # rebuilt: same key
+    assert key(stage(2.0)) != key(stage())
+    assert key(stage()) != codegen._key({"s": stage().functions()}, ("-O1",))  # not the serialized derivatives'
+    # the library a fingerprint names holds that stage's derivatives
+    check(codegen.compile_functions({"s": stage().functions()}, fingerprints={"s": stage().fingerprint()}),
+          {"s": stage().functions()})
+    before = key(stage())
+    monkeypatch.setattr(assembly, "_derivation", lambda: "derived some other way")
+    assert key(stage()) != before
 
 
 def test_warm_cache_in_a_process_without_compiler(cache, tmp_path):
@@ -264,3 +292,78 @@ def test_concurrent_compiles_of_one_key(cache, lock):
     done = run(COMPILE_AND_CHECK, {}, cache)  # the published library and checksum agree
     assert done.returncode == 0 and done.stderr == ""
     assert not list(library(cache).parent.glob(".staging-*"))
+
+
+# -- the Pinocchio backend's models (robot.cache.remembered) ----------------------------------------
+
+MODEL_IN_A_NEW_PROCESS = """
+import sys, json, numpy as np, robot
+m = robot.humanoid("pinocchio")
+q = np.array([1.5, 6.0, 0.2, 3.0, 6.0])
+print(json.dumps({"pinocchio": "pinocchio" in sys.modules, "M": np.array(m.mass_matrix(q)).tolist(),
+                  "masses": list(m.links.masses)}))
+"""
+
+
+def test_a_model_is_built_once_and_read_back_by_the_next_process_without_pinocchio(cache):
+    import json
+
+    from robot import pinocchio_backend
+    from robot.params import HumanoidParams
+
+    p = HumanoidParams()  # built here without the cache, as humanoid() builds it
+    reference = pinocchio_backend._construct(pinocchio_backend.HUMANOID_URDF.read_text(), p.point_names,
+                                             (0.0, -p.g, 0.0), "humanoid", "humanoid URDF", None, p, False)
+    q = np.array([1.5, 6.0, 0.2, 3.0, 6.0])
+    runs = []
+    for _ in range(2):
+        done = run(MODEL_IN_A_NEW_PROCESS, {}, cache)
+        assert done.returncode == 0, done.stderr
+        runs.append(json.loads(done.stdout.splitlines()[-1]))
+    assert len(list((cache / "models").glob("*.pickle"))) == 1
+    assert runs[0]["pinocchio"] and not runs[1]["pinocchio"]  # built, then read back
+    for got in runs:
+        np.testing.assert_allclose(got["M"], np.array(reference.mass_matrix(q)), rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(got["masses"], reference.links.masses)
+
+
+def test_models_of_other_parameters_are_kept_apart(cache):
+    from robot import pinocchio_backend
+    from robot.params import HumanoidParams
+
+    heavy = HumanoidParams(m=(6.32, 20.7, 46.8, 3.96, 3.26))
+    light, heavier = pinocchio_backend.humanoid(), pinocchio_backend.humanoid(heavy)
+    assert heavier.links.masses[2] == pytest.approx(46.8) and light.links.masses[2] == pytest.approx(36.8)
+    assert pinocchio_backend.humanoid(heavy).links.masses[2] == pytest.approx(46.8)  # read back: its own file
+    assert len(list((cache / "models").glob("*.pickle"))) == 2
+
+
+def test_an_unreadable_model_file_is_rebuilt_with_a_warning(cache):
+    from robot import pinocchio_backend
+
+    pinocchio_backend.humanoid()
+    (kept,) = (cache / "models").glob("*.pickle")
+    kept.write_bytes(kept.read_bytes()[:1000])  # cut
+    with pytest.warns(UserWarning, match="cannot be read back .* rebuilding"):
+        model = pinocchio_backend.humanoid()
+    assert model.links.masses[2] == pytest.approx(36.8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # healed: read back quietly
+        assert pinocchio_backend.humanoid().nq == 5
+    assert not list((cache / "models").glob(".staging-*"))
+
+
+def test_a_model_cache_that_cannot_be_written_is_said_once_and_the_model_still_built(tmp_path, monkeypatch):
+    from robot import cache as disk_cache
+    from robot import pinocchio_backend
+
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("GETUP_CACHE", str(blocker))
+    monkeypatch.setattr(disk_cache, "_unwritable", set())
+    with pytest.warns(UserWarning, match="cannot keep the models in .*a_file/models"):
+        model = pinocchio_backend.humanoid()
+    assert model.links.masses[2] == pytest.approx(36.8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # once per process
+        pinocchio_backend.humanoid()

@@ -86,6 +86,13 @@ def _interval(model, task, substeps, integrator="rk4"):
     return end
 
 
+def test_an_implicit_stages_library_is_keyed_by_its_serialized_functions(pendulum):
+    """A fingerprint stands for Functions a plain Stage derives; an implicit stage derives its own."""
+    implicit, _ = _interval_stage(*pendulum, 1, "radau")
+    explicit, _ = _interval_stage(*pendulum, 1, "rk4")
+    assert implicit.fingerprint() is None and explicit.fingerprint() is not None
+
+
 def test_the_interval_is_classical_rk4_on_the_forward_dynamics(pendulum, rng):
     model, task = pendulum
     q0, v0, u = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2), rng.uniform(-2, 2, 2)

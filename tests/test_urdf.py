@@ -382,15 +382,17 @@ def test_a_point_mass_off_the_axis_loads(tmp_path):
     assert np.all(np.linalg.eigvalsh(np.array(model.mass_matrix([0.1, 0.7]))) > 0)
 
 
-def test_a_temporary_folder_that_cannot_be_written_is_named():
+def test_a_temporary_folder_that_cannot_be_written_is_named(tmp_path):
     """The native part hands its Functions over as files in a temporary folder, and casadi's save
-    does not check its writes: under a file-size limit the error says where and why."""
+    does not check its writes: under a file-size limit the error says where and why (with an empty
+    cache, so that the model is built, not read back)."""
     def limited():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
 
     out = subprocess.run([sys.executable, "-c", "import robot; robot.humanoid('pinocchio')"], capture_output=True,
-                         text=True, preexec_fn=limited, env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+                         text=True, preexec_fn=limited,
+                         env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "GETUP_CACHE": str(tmp_path / "cache")})
     assert out.returncode != 0
     assert "the Pinocchio backend could not read back the casadi Functions it wrote into" in out.stderr
     assert "file-size limit" in out.stderr

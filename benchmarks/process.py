@@ -59,7 +59,7 @@ sys.exit(code)
 
 
 #: The children's environment: a user's, whose interpreter keeps compiled modules (without it every
-#: process compiles the package's ~70 modules again, about 0.15 s measured here).
+#: process compiles the package's modules again).
 USER_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 

@@ -146,7 +146,7 @@ class Stage:
         """What :meth:`functions` are made from, for a compiled library's key
         (:func:`ocp.codegen.compile_functions`): the piece's own expressions (its eval Function,
         serialized) and the code that derives grad, jac and hess from them (this module's source).
-        Serializing the derivatives themselves takes 30 times longer (27 ms a stage). None for a
+        Serializing the derivatives themselves was the largest part of a warm build. None for a
         stage that makes its Functions another way (an implicit stage): they are serialized."""
         if type(self).functions is not Stage.functions:
             return None

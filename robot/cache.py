@@ -4,7 +4,7 @@
 Two things are kept: the compiled NLP derivatives (:mod:`ocp.codegen`, its own self-checking
 folders) and the robot models the Pinocchio backend builds (:func:`remembered`), so that a new
 process loads its model instead of importing Pinocchio, parsing the URDF three times and running
-the compiled extension (about 0.15 s of a 0.6 s process outside the solver).
+the compiled extension (``benchmarks/process.py`` measures what that saves).
 """
 
 from __future__ import annotations

@@ -147,8 +147,10 @@ class Stage:
         (:func:`ocp.codegen.compile_functions`): the piece's own expressions (its eval Function,
         serialized) and the code that derives grad, jac and hess from them (this module's source).
         Serializing the derivatives themselves was the largest part of a warm build. None for a
-        stage that makes its Functions another way (an implicit stage): they are serialized."""
-        if type(self).functions is not Stage.functions:
+        stage that derives its Functions another way (a subclass such as the implicit stage, whose
+        code this module's source does not vouch for): they are serialized."""
+        own = type(self)
+        if own.functions is not Stage.functions or own.__post_init__ is not Stage.__post_init__:
             return None
         one = ca.Function(f"{self.name}_eval", [self.z, self.p, self.d], [self.g, self.c], ["z", "p", "d"], ["g", "c"])
         return [type(self).__name__, one.serialize(), _derivation()]

@@ -120,6 +120,20 @@ def test_a_stage_is_keyed_by_its_expressions_and_the_code_that_derives_its_deriv
     assert key(stage()) != before
 
 
+def test_a_stage_that_derives_its_own_way_is_keyed_by_its_serialized_functions():
+    from ocp.assembly import Stage
+
+    class Doubled(Stage):  # its own Hessian: code the fingerprint's module source does not hold
+        def __post_init__(self):
+            super().__post_init__()
+            self.hess = 2 * self.hess
+
+    plain = stage()
+    doubled = Doubled(*(getattr(plain, f) for f in ("name", "z", "p", "d", "g", "c", "index", "data", "lbg", "ubg",
+                                                    "outputs")))
+    assert plain.fingerprint() is not None and doubled.fingerprint() is None
+
+
 def test_warm_cache_in_a_process_without_compiler(cache, tmp_path):
     codegen.compile_functions(functions())
     empty = tmp_path / "bin"

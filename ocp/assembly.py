@@ -143,17 +143,15 @@ class Stage:
         return functions
 
     def fingerprint(self) -> list[str] | None:
-        """What :meth:`functions` are made from, for a compiled library's key
-        (:func:`ocp.codegen.compile_functions`): the piece's own expressions (its eval Function,
-        serialized) and the code that derives grad, jac and hess from them (this module's source).
-        Serializing the derivatives themselves was the largest part of a warm build. None for a
-        stage that derives its Functions another way (a subclass such as the implicit stage, whose
-        code this module's source does not vouch for): they are serialized."""
+        """How :meth:`functions` derives grad, jac and hess from eval, for a compiled library's key
+        (:func:`ocp.codegen.compile_functions` hashes it with the serialized eval instead of every
+        derivative, the largest part of a warm build): this class's name and this module's source.
+        None for a stage that derives its Functions another way (a subclass such as the implicit
+        stage, whose code this module's source does not vouch for): they are serialized."""
         own = type(self)
         if own.functions is not Stage.functions or own.__post_init__ is not Stage.__post_init__:
             return None
-        one = ca.Function(f"{self.name}_eval", [self.z, self.p, self.d], [self.g, self.c], ["z", "p", "d"], ["g", "c"])
-        return [type(self).__name__, one.serialize(), _derivation()]
+        return [own.__name__, _derivation()]
 
     def readout(self, names=None) -> ca.Function:
         """All pieces at once: (Z (nz x count), p, D) -> each output (all, or ``names``), one

@@ -43,9 +43,9 @@ def compile_functions(functions: dict[str, dict[str, ca.Function]], flags: tuple
 
     The library is cached under :func:`cache_root` by a hash of the serialized Functions, the
     compiler flags, casadi's version and the platform, so a task compiles the first time it is
-    built and never again. ``fingerprints`` may stand in for a group's Functions in that hash:
-    what they are all made from, by code that is part of it (:meth:`ocp.assembly.Stage.fingerprint`),
-    cheaper to serialize than the derivatives. ``eval`` stays an SX Function: it is cheap, and
+    built and never again. ``fingerprints`` may stand in for a group's derivatives in that hash:
+    how they are derived from its ``eval`` (:meth:`ocp.assembly.Stage.fingerprint`), hashed with
+    the serialized ``eval``, far cheaper to serialize than the derivatives. ``eval`` stays an SX Function: it is cheap, and
     nlpsol differentiates it once to report multipliers.
     """
     compiled = [f for group in functions.values() for kind, f in group.items() if kind != "eval"]
@@ -73,8 +73,9 @@ def _key(functions, flags, fingerprints=None) -> str:
     parts = [str(SCHEMA), ca.__version__, sys.platform, platform.machine(), *flags]
     for stage, group in functions.items():
         given = (fingerprints or {}).get(stage)
-        if given is not None:  # (the Functions' names, which the library looks them up by, too)
-            parts += [stage, "fingerprint", *(f"{kind} {f.name()}" for kind, f in group.items()), *given]
+        if given is not None:  # eval and how the rest is derived from it (and the names the library has)
+            parts += [stage, "fingerprint", *(f"{kind} {f.name()}" for kind, f in group.items()),
+                      group["eval"].serialize(), *given]
             continue
         for kind, f in group.items():
             if kind != "eval":

@@ -56,7 +56,8 @@ class Integrator:
         options = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
                    "disable_internal_warnings": True}
         self.integrator = ca.integrator("fidelity", "cvodes", dae, 0.0, 1.0, options)
-        self.maps: dict = {}  # the Radau integrators by name, the maps by (integrator, N)
+        self.maps: dict[tuple[str, int], ca.Function] = {}  # by (integrator's name, N)
+        self.radaus: dict[tuple[int, int], ca.Function] = {}  # by (steps, stages)
 
     def mapped(self, N: int, integrator: ca.Function | None = None) -> ca.Function:
         """``integrator`` (None: the CVODES one) over N intervals at once, on the machine's cores
@@ -71,12 +72,12 @@ class Integrator:
         """The unit interval by ``steps`` equal steps of the ``stages``-stage Radau IIA method
         (casadi's collocation integrator: multiple shooting's implicit intervals by another
         implementation), with the inputs and outputs of the CVODES one."""
-        name = f"radau_{int(stages)}_stages_{int(steps)}_steps"
-        if name not in self.maps:
-            self.maps[name] = ca.integrator(name, "collocation", self.dae, 0.0, 1.0,
-                                            {"collocation_scheme": "radau", "interpolation_order": int(stages),
-                                             "number_of_finite_elements": int(steps)})
-        return self.maps[name]
+        key = (int(steps), int(stages))
+        if key not in self.radaus:
+            self.radaus[key] = ca.integrator(f"radau_{key[1]}_stages_{key[0]}_steps", "collocation", self.dae, 0.0,
+                                             1.0, {"collocation_scheme": "radau", "interpolation_order": key[1],
+                                                   "number_of_finite_elements": key[0]})
+        return self.radaus[key]
 
     def run(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """One interval: the state (2 nq) at its end."""

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -78,6 +79,30 @@ class Layout:
         return out
 
 
+class Functions(Mapping):
+    """A stage's Functions by kind, each built when first read and kept: their names are known
+    without building them, so that a compiled library (:func:`ocp.codegen.compile_functions`)
+    can stand in for all but the cheap ``eval``."""
+
+    def __init__(self, names: dict[str, str], builders: dict):
+        self._names, self._builders, self._built = dict(names), builders, {}
+
+    def names(self) -> dict[str, str]:
+        """Each Function's name by kind."""
+        return dict(self._names)
+
+    def __getitem__(self, kind: str) -> ca.Function:
+        if kind not in self._built:
+            self._built[kind] = self._builders[kind]()  # KeyError for a kind it does not have
+        return self._built[kind]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
 @dataclass
 class Stage:
     """One kind of piece, repeated ``count`` times.
@@ -119,28 +144,49 @@ class Stage:
 
     def __post_init__(self) -> None:
         self.lam, self.sigma = ca.SX.sym("lam", self.g.numel()), ca.SX.sym("sigma")
-        self.jac = ca.jacobian(self.g, self.z)
-        self.hess = ca.triu(ca.hessian(self.sigma * self.c + ca.dot(self.lam, self.g), self.z)[0])
+
+    # The derivatives are derived when first read: a warm compiled library stands in for them and
+    # their Functions (:meth:`functions`), and deriving them was a third of a warm NLP build.
+    @functools.cached_property
+    def jac(self) -> ca.SX:
+        """The constraints' Jacobian in z."""
+        return ca.jacobian(self.g, self.z)
+
+    @functools.cached_property
+    def hess(self) -> ca.SX:
+        """The upper triangle of the Lagrangian's Hessian in z (multipliers ``lam``, cost factor ``sigma``)."""
+        return ca.triu(ca.hessian(self.sigma * self.c + ca.dot(self.lam, self.g), self.z)[0])
 
     @property
     def count(self) -> int:
         return self.index.shape[1]
 
-    def functions(self) -> dict[str, ca.Function]:
-        """eval, grad, jac and hess of one piece; jac and hess return their nonzeros as a column."""
+    def functions(self) -> "Functions":
+        """eval, grad, jac and hess of one piece (jac and hess return their nonzeros as a column)
+        and ``patterns`` () -> (the Jacobian's and the Hessian's sparsity, as ones), each built
+        when first read."""
         z, p, d, n = self.z, self.p, self.d, self.name
-        return {
-            "eval": ca.Function(f"{n}_eval", [z, p, d], [self.g, self.c], ["z", "p", "d"], ["g", "c"]),
-            "grad": ca.Function(f"{n}_grad", [z, p, d], [ca.gradient(self.c, z)], ["z", "p", "d"], ["grad"]),
-            "jac": ca.Function(f"{n}_jac", [z, p, d], [_nonzeros(self.jac)], ["z", "p", "d"], ["jac"]),
-            "hess": ca.Function(f"{n}_hess", [z, p, d, self.lam, self.sigma], [_nonzeros(self.hess)],
-                                ["z", "p", "d", "lam", "sigma"], ["hess"]),
+        zpd = ["z", "p", "d"]
+        builders = {
+            "eval": lambda: ca.Function(f"{n}_eval", [z, p, d], [self.g, self.c], zpd, ["g", "c"]),
+            "grad": lambda: ca.Function(f"{n}_grad", [z, p, d], [ca.gradient(self.c, z)], zpd, ["grad"]),
+            "jac": lambda: ca.Function(f"{n}_jac", [z, p, d], [_nonzeros(self.jac)], zpd, ["jac"]),
+            "hess": lambda: ca.Function(f"{n}_hess", [z, p, d, self.lam, self.sigma], [_nonzeros(self.hess)],
+                                        zpd + ["lam", "sigma"], ["hess"]),
+            "patterns": lambda: ca.Function(f"{n}_patterns", [], [ca.DM(self.jac.sparsity(), 1),
+                                                                  ca.DM(self.hess.sparsity(), 1)], [], ["jac", "hess"]),
         }
+        return Functions({kind: f"{n}_{kind}" for kind in builders}, builders)
 
-    def solving(self, functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
+    def solving(self, functions) -> dict[str, ca.Function]:
         """The Functions of (z, p, d) that :class:`BlockNLP` maps, from :meth:`functions` (compiled
         or not): those themselves."""
         return functions
+
+    def patterns(self, functions) -> tuple[ca.Sparsity, ca.Sparsity]:
+        """The sparsity of the Jacobian's and the Hessian's nonzeros that :meth:`solving`'s
+        ``jac`` and ``hess`` return, from ``functions`` (its output): their ``patterns``."""
+        return functions["patterns"].sparsity_out(0), functions["patterns"].sparsity_out(1)
 
     def fingerprint(self) -> list[str] | None:
         """How :meth:`functions` derives grad, jac and hess from eval, for a compiled library's key
@@ -149,7 +195,7 @@ class Stage:
         None for a stage that derives its Functions another way (a subclass such as the implicit
         stage, whose code this module's source does not vouch for): they are serialized."""
         own = type(self)
-        if own.functions is not Stage.functions or own.__post_init__ is not Stage.__post_init__:
+        if any(getattr(own, a) is not getattr(Stage, a) for a in ("functions", "__post_init__", "jac", "hess")):
             return None
         return [own.__name__, _derivation()]
 
@@ -266,6 +312,9 @@ class ImplicitStage(Stage):
                                 kzpd + ["lam", "sigma"], ["hess"]),
         }
 
+    def patterns(self, functions) -> tuple[ca.Sparsity, ca.Sparsity]:
+        return self.jac.sparsity(), self.hess.sparsity()
+
     def readout(self, names=None) -> ca.Function:
         names = list(self.outputs) if names is None else list(names)
         z, p, d, n = self.z, self.p, self.d, self.name
@@ -367,13 +416,14 @@ def _csc(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray):
     """Sparsity of the unique (row, col) pairs and, for each pair given, its nonzero index."""
     keys = cols.astype(np.int64) * nrow + rows
     unique, where = np.unique(keys, return_inverse=True)  # sorted by column, then row: CCS order
-    sp = ca.Sparsity.triplet(nrow, ncol, (unique % nrow).tolist(), (unique // nrow).tolist())
-    return sp, where
+    # Given in compressed columns directly (triplets would be sorted again: twice the time).
+    colind = np.searchsorted(unique // nrow, np.arange(ncol + 1))
+    return ca.Sparsity(nrow, ncol, colind.tolist(), (unique % nrow).tolist()), where
 
 
 def _summing(nnz: int, where: np.ndarray) -> ca.DM:
-    """The (nnz, len(where)) matrix that adds entry i of a list into nonzero where[i]."""
-    return ca.DM(ca.Sparsity.triplet(nnz, where.size, where.tolist(), list(range(where.size))), 1.0)
+    """The (nnz, len(where)) matrix that adds entry i of a list into nonzero where[i]: one per column."""
+    return ca.DM(ca.Sparsity(nnz, where.size, list(range(where.size + 1)), where.tolist()), 1.0)
 
 
 class BlockNLP:
@@ -487,13 +537,14 @@ class BlockNLP:
                 budget_c[j] += ca.sum2(fn["eval"].map(K, *mapping)(*lead_j, Z, Pj, D)[1])
                 budget_grad[j].append(ca.vec(fn["grad"].map(K, *mapping)(*lead_j, Z, Pj, D)))
             # Jacobian: local rows are offset by the piece's position in g.
-            jr, jc = (np.asarray(t, dtype=np.int64) for t in stage.jac.sparsity().get_triplet())
+            jac_pattern, hess_pattern = stage.patterns(fn)
+            jr, jc = (np.asarray(t, dtype=np.int64) for t in jac_pattern.get_triplet())
             pieces = np.arange(K)
             jac_rows.append(place[(row + pieces[:, None] * ng + jr[None, :]).ravel()])
             jac_cols.append(stage.index[jc, :].T.ravel())
             jac_vals.append(ca.vec(fn["jac"].map(K, *mapping)(*lead, Z, P, D)))
             # Hessian: local upper triangle to global upper triangle; shared entries add up.
-            hr, hc = (np.asarray(t, dtype=np.int64) for t in stage.hess.sparsity().get_triplet())
+            hr, hc = (np.asarray(t, dtype=np.int64) for t in hess_pattern.get_triplet())
             a, b = stage.index[hr, :].T.ravel(), stage.index[hc, :].T.ravel()
             hess_rows.append(np.minimum(a, b))
             hess_cols.append(np.maximum(a, b))
@@ -514,7 +565,7 @@ class BlockNLP:
         grad = ca.mtimes(S, ca.vertcat(*grad_vals))
 
         jsp, jwhere = _csc(row, nx, np.concatenate(jac_rows), np.concatenate(jac_cols))
-        if len(np.unique(jwhere)) != jwhere.size:
+        if jsp.nnz() != jwhere.size:  # a pair given twice
             raise RuntimeError("internal error: two pieces claim the same constraint row")
         order = np.empty(jwhere.size, dtype=np.int64)
         order[jwhere] = np.arange(jwhere.size)

@@ -46,40 +46,51 @@ def compile_functions(functions: dict[str, dict[str, ca.Function]], flags: tuple
     built and never again. ``fingerprints`` may stand in for a group's derivatives in that hash:
     how they are derived from its ``eval`` (:meth:`ocp.assembly.Stage.fingerprint`), hashed with
     the serialized ``eval``, far cheaper to serialize than the derivatives. ``eval`` stays an SX Function: it is cheap, and
-    nlpsol differentiates it once to report multipliers.
+    nlpsol differentiates it once to report multipliers. A group may be lazy
+    (:class:`ocp.assembly.Functions`, built when read): with a fingerprint and a warm library, only
+    its ``eval`` is ever built.
     """
-    compiled = [f for group in functions.values() for kind, f in group.items() if kind != "eval"]
-    if not compiled:
+    names = {stage: _names(group) for stage, group in functions.items()}
+    wanted = [name for group in names.values() for kind, name in group.items() if kind != "eval"]
+    if not wanted:
         return functions
     key = _key(functions, flags, fingerprints)
     root = cache_root()
     root = _fallbacks.get(str(root), root)
-    loaded = _load(root / "ocp" / key / LIBRARY, key, compiled)
+    loaded = _load(root / "ocp" / key / LIBRARY, key, wanted)
     if loaded is None:
+        # Only now is every Function built (a lazy group, ocp.assembly.Functions, builds on reading).
+        compiled = [group[kind] for group in functions.values() for kind in _names(group) if kind != "eval"]
         try:
             library = _build(root, key, compiled, flags, log)
         except _Unusable as e:
             library = _build(_fallback(root, e.reason), key, compiled, flags, log)
-        loaded, error = _open(library, compiled)
+        loaded, error = _open(library, wanted)
         if loaded is None:
             raise RuntimeError(f"the freshly compiled NLP derivatives {library} do not load ({error})")
-    return {stage: {kind: f if kind == "eval" else loaded[f.name()] for kind, f in group.items()}
+    return {stage: {kind: group[kind] if kind == "eval" else loaded[names[stage][kind]] for kind in names[stage]}
             for stage, group in functions.items()}
+
+
+def _names(group) -> dict[str, str]:
+    """Each Function's name by kind, read from a lazy group (:class:`ocp.assembly.Functions`) without building it."""
+    return group.names() if hasattr(group, "names") else {kind: f.name() for kind, f in group.items()}
 
 
 def _key(functions, flags, fingerprints=None) -> str:
     """A hash of everything the library depends on, computed without generating any C."""
+    names = {stage: _names(group) for stage, group in functions.items()}
     h = hashlib.sha256()
     parts = [str(SCHEMA), ca.__version__, sys.platform, platform.machine(), *flags]
     for stage, group in functions.items():
         given = (fingerprints or {}).get(stage)
         if given is not None:  # eval and how the rest is derived from it (and the names the library has)
-            parts += [stage, "fingerprint", *(f"{kind} {f.name()}" for kind, f in group.items()),
+            parts += [stage, "fingerprint", *(f"{kind} {name}" for kind, name in names[stage].items()),
                       group["eval"].serialize(), *given]
             continue
-        for kind, f in group.items():
+        for kind in names[stage]:
             if kind != "eval":
-                parts += [stage, kind, f.serialize()]
+                parts += [stage, kind, group[kind].serialize()]
     for part in parts:  # length-prefixed, so no two different lists hash alike
         data = part.encode()
         h.update(len(data).to_bytes(8, "little") + data)
@@ -106,13 +117,13 @@ def _verify(library: Path, key: str) -> str | None:
     return None
 
 
-def _load(library: Path, key: str, compiled) -> dict[str, ca.Function] | None:
+def _load(library: Path, key: str, names) -> dict[str, ca.Function] | None:
     """The Functions of a verified library, or None (with a one-line warning if it is unfit)."""
     if not library.is_file():  # a cold cache (or a root that is a file: _build will say so)
         return None
     reason = _verify(library, key)
     if reason is None:  # dlopen only once the checksum matched: a truncated library would SIGBUS
-        loaded, error = _open(library, compiled)
+        loaded, error = _open(library, names)
         if loaded is not None:
             return loaded
         reason = f"does not load ({error})"
@@ -120,10 +131,10 @@ def _load(library: Path, key: str, compiled) -> dict[str, ca.Function] | None:
     return None
 
 
-def _open(library: Path, compiled) -> tuple[dict[str, ca.Function] | None, str | None]:
-    """The Functions loaded from ``library``, or dlopen's reason for refusing it, in one line."""
+def _open(library: Path, names) -> tuple[dict[str, ca.Function] | None, str | None]:
+    """The Functions called ``names`` loaded from ``library``, or dlopen's reason for refusing it, in one line."""
     try:
-        return {f.name(): ca.external(f.name(), str(library)) for f in compiled}, None
+        return {name: ca.external(name, str(library)) for name in names}, None
     except RuntimeError as e:  # casadi's message lists every directory it searched
         lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
         mine = [ln.removeprefix("Error code: ") for ln in lines if ln.startswith(f"Error code: {library}:")]
@@ -163,7 +174,8 @@ def _build(root: Path, key: str, compiled, flags, log) -> Path:
     except OSError as e:
         raise _Unusable(f"{e.strerror}: {e.filename}") from None
     try:
-        if library.is_file() and _verify(library, key) is None and _open(library, compiled)[0] is not None:
+        names = [f.name() for f in compiled]
+        if library.is_file() and _verify(library, key) is None and _open(library, names)[0] is not None:
             return library  # built by another process while we waited
         try:
             staging = Path(tempfile.mkdtemp(prefix=".staging-", dir=folder))

@@ -42,14 +42,6 @@ class ContactPoints:
         return len(self.force_points)
 
 
-def _moving_points(model: Model) -> tuple[int, ...]:
-    # A point whose Jacobian vanishes at random postures is fixed to the base.
-    rng = np.random.default_rng(0)
-    qs = [rng.uniform(-np.pi, np.pi, model.nq) for _ in range(3)]
-    return tuple(k for k in range(model.n_points)
-                 if any(np.any(np.abs(np.array(model.point_jacobian(q, k))) > 1e-12) for q in qs))
-
-
 def check_policy(inactive: str) -> str:
     if inactive not in INACTIVE_POLICIES:
         raise ValueError(f"unknown inactive-contact policy {inactive!r}; choose one of {', '.join(INACTIVE_POLICIES)}")
@@ -59,7 +51,7 @@ def check_policy(inactive: str) -> str:
 def contact_points(model: Model, task: Task, inactive: str) -> ContactPoints:
     check_policy(inactive)
     active = tuple(model.point_index(name) for name in task.contacts)
-    others = tuple(k for k in _moving_points(model) if k not in active)
+    others = tuple(k for k in model.moving_points if k not in active)
     force_points = tuple(sorted(active + others)) if inactive == "all" else active
     guard_points = others if inactive == "guard" else ()
     return ContactPoints(active, others, force_points, guard_points)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import sys
 import zipfile
 from dataclasses import asdict, dataclass, field, fields
 from functools import lru_cache
@@ -33,15 +34,17 @@ class Phase:
 
 @lru_cache(maxsize=1)
 def _versions() -> tuple:
-    from importlib import metadata
-
-    out = []
-    for name in ("getup-trajopt", "casadi", "pin", "numpy"):
-        try:
-            out.append((name, metadata.version(name)))
-        except metadata.PackageNotFoundError:
-            out.append((name, "not installed"))
-    return tuple(out)
+    # From the installed distributions' folders, named {name}-{version}.dist-info by the wheel
+    # format: what importlib.metadata reads too, whose import alone takes 20 ms of every solve.
+    wanted = {"getup_trajopt": "getup-trajopt", "casadi": "casadi", "pin": "pin", "numpy": "numpy"}
+    found = {}
+    for folder in sys.path:
+        for info in Path(folder or ".").glob("*.dist-info") if Path(folder or ".").is_dir() else ():
+            name, _, version = info.name[:-len(".dist-info")].partition("-")
+            name = name.lower().replace("-", "_").replace(".", "_")
+            if name in wanted and wanted[name] not in found:  # the first on sys.path is the one imported
+                found[wanted[name]] = version
+    return tuple((name, found.get(name, "not installed")) for name in wanted.values())
 
 
 def versions() -> dict[str, str]:

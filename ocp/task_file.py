@@ -24,7 +24,6 @@ Every error is one line, a ValueError that starts with the task file's path and 
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import MISSING
 from pathlib import Path
 
@@ -104,6 +103,8 @@ def load(path, backend: str | None = None) -> tuple[Task, robot.Model]:
 
 def _read(path: Path) -> dict:
     """The TOML of a task file, its keys checked (not their values)."""
+    import tomllib  # here: 5 ms to import, and a built-in task reads no file
+
     try:
         with open(path, "rb") as file:
             data = tomllib.load(file)

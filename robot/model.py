@@ -175,6 +175,15 @@ class Model:
             raise IndexError(f"point index {k} out of range for {self.n_points} points")
         return self.point_jacobians[k](q)
 
+    @cached_property
+    def moving_points(self) -> tuple[int, ...]:
+        """Indices of the points the joints move: not those fixed to the base (the ankle)."""
+        # A point whose Jacobian vanishes at three generic postures is fixed to the base (angles from
+        # irrational frequencies, so that no two line up by accident; numpy.random costs 6 ms to import).
+        qs = [np.pi * np.sin(np.sqrt(2.0 + j) * np.arange(1, self.nq + 1)) for j in range(3)]
+        return tuple(k for k in range(self.n_points)
+                     if any(np.any(np.abs(np.array(self.point_jacobian(q, k))) > 1e-12) for q in qs))
+
     @property
     def link_names(self) -> tuple[str, ...]:
         """Names of the moving links, in chain order (link k is moved by joint k)."""

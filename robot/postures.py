@@ -40,12 +40,16 @@ joint torques that hold it still respect them.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+import robot.foot as robot_foot
+from robot.cache import remembered
 from robot.contact import ContactModel
 from robot.foot import Foot
 from robot.model import Model, check_shape
@@ -231,19 +235,31 @@ def nearest_feasible(
     contact, foot = _check(contact, foot)
     q = check_shape("q", q, (model.nq,))
     load = _static_load_function(model, tuple(contacts), contact)
-
-    def shifted(delta: float) -> np.ndarray:
-        out = q.copy()
-        out[0] += delta
-        return out
-
-    def feasible(delta: float) -> bool:
-        u1, ft, fn = np.array(load(shifted(delta))).ravel()
-        inside = model.q_lower[0] <= q[0] + delta <= model.q_upper[0]
-        return inside and _foot_load(u1, ft, fn, foot).feasible
-
-    if feasible(0.0):
+    bounds = (float(model.q_lower[0]), float(model.q_upper[0]))
+    if _feasible(load, q, 0.0, bounds, foot):
         return q, 0.0
+    # The scan takes 20 ms, each process: kept on disk, keyed by all it reads (the serialized
+    # static load is the model, the contacts and their law) and by the code that does it.
+    parts = ["nearest_feasible", load.serialize(), q.tobytes(), repr(bounds), repr(foot), repr(float(max_shift)),
+             repr(float(step)), contacts, _sources()]
+    shift = remembered("postures", parts, lambda: _scan(load, q, bounds, contacts, foot, max_shift, step))
+    return _shifted(q, shift), shift
+
+
+def _shifted(q: np.ndarray, delta: float) -> np.ndarray:
+    out = q.copy()
+    out[0] += delta
+    return out
+
+
+def _feasible(load: ca.Function, q: np.ndarray, delta: float, bounds, foot: Foot) -> bool:
+    u1, ft, fn = np.array(load(_shifted(q, delta))).ravel()
+    return bounds[0] <= q[0] + delta <= bounds[1] and _foot_load(u1, ft, fn, foot).feasible
+
+
+def _scan(load: ca.Function, q: np.ndarray, bounds, contacts, foot: Foot, max_shift: float, step: float) -> float:
+    """The q_1 shift of :func:`nearest_feasible` (rad): the first feasible one outwards from zero,
+    bisected against its infeasible neighbour."""
     count = int(round(max_shift / step))
     grid = np.arange(1, count + 1) * step
     shifts = np.empty(2 * count)
@@ -253,7 +269,7 @@ def nearest_feasible(
     u1, ft, fn = np.array(load.map(shifts.size)(batch))
     # Every shift's margins in one call (FootLoad.feasible on each: 5265 calls took 1.5 s).
     ok = _holds(fn, np.array(foot.margins(*(ca.DM(v).T for v in (u1, ft, fn)))))
-    ok &= (batch[0] >= model.q_lower[0]) & (batch[0] <= model.q_upper[0])
+    ok &= (batch[0] >= bounds[0]) & (batch[0] <= bounds[1])
     if not ok.any():
         raise ValueError(
             f"no posture within {math.degrees(max_shift):.1f} deg of q_1 = "
@@ -263,5 +279,11 @@ def nearest_feasible(
     bad, good = found - math.copysign(step, found), found
     while abs(good - bad) > 1e-12:
         mid = 0.5 * (bad + good)
-        bad, good = (bad, mid) if feasible(mid) else (mid, good)
-    return shifted(good), float(good)
+        bad, good = (bad, mid) if _feasible(load, q, mid, bounds, foot) else (mid, good)
+    return float(good)
+
+
+@functools.lru_cache(maxsize=1)
+def _sources() -> str:
+    """The code of the search and of the foot's margins it applies."""
+    return Path(__file__).read_text() + Path(robot_foot.__file__).read_text()

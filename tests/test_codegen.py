@@ -120,6 +120,23 @@ def test_a_stage_is_keyed_by_its_expressions_and_the_code_that_derives_its_deriv
     assert key(stage()) != before
 
 
+def test_a_warm_stage_derives_nothing_and_its_nlp_reads_the_patterns_from_the_library(cache):
+    from ocp.assembly import BlockNLP
+
+    codegen.compile_functions({"s": stage().functions()}, fingerprints={"s": stage().fingerprint()})  # cold
+    warm, reference = stage(), stage()
+    loaded = codegen.compile_functions({"s": warm.functions()}, fingerprints={"s": warm.fingerprint()})
+    assert "jac" not in vars(warm) and "hess" not in vars(warm)  # never derived
+    jac, hess = warm.patterns(loaded["s"])
+    assert jac == reference.jac.sparsity() and hess == reference.hess.sparsity()
+    # The block NLP of the loaded Functions is the one of the stage's own SX Functions.
+    x, p, lam = np.array([0.3, -1.2, 0.7]), np.array([1.5, -0.4]), np.array([0.2, -1.0, 0.6])
+    for a, b in zip(BlockNLP(3, 2, [warm], loaded).options.values(), BlockNLP(3, 2, [reference]).options.values()):
+        args = [x, p] + ([2.0, lam] if a.n_in() == 4 else [])
+        for got, want in zip(a.call(args), b.call(args)):
+            np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-12, atol=1e-12)
+
+
 def test_a_stage_that_derives_its_own_way_is_keyed_by_its_serialized_functions():
     from ocp.assembly import Stage
 

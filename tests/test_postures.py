@@ -127,3 +127,18 @@ def test_no_feasible_posture_is_reported(models):
     model = models["closed_form"]
     with pytest.raises(ValueError, match="no posture within 0.1 deg"):
         postures.nearest_feasible(model, postures.nominal("supine"), ("hip", "hand"), max_shift=math.radians(0.1))
+
+
+def test_a_searched_posture_is_read_back_from_disk_and_keyed_by_what_it_reads(models, tmp_path, monkeypatch):
+    monkeypatch.setenv("GETUP_CACHE", str(tmp_path))
+    model, q0, contacts = models["closed_form"], postures.nominal("supine"), postures.CONTACTS["supine"]
+    q, shift = postures.nearest_feasible(model, q0, contacts)
+    kept = list((tmp_path / "postures").iterdir())
+    assert len(kept) == 1 and shift != 0.0
+    assert postures.nearest_feasible(model, q0, contacts)[1] == shift  # read back, the same
+    # Another foot is another search, not the kept one: a shorter sole ahead of the ankle turns further.
+    other = postures.nearest_feasible(model, q0, contacts, foot=Foot(a01=0.15))[1]
+    assert len(list((tmp_path / "postures").iterdir())) == 2 and other != shift
+    kept[0].write_bytes(b"cut")  # an unreadable file is searched again, and said so
+    with pytest.warns(UserWarning, match="cannot be read back"):
+        assert postures.nearest_feasible(model, q0, contacts)[1] == shift

@@ -40,6 +40,14 @@ def test_a_saved_result_carries_everything_to_reproduce_it(result, tmp_path):
     np.testing.assert_allclose(again.q, result.q, atol=1e-9)
 
 
+def test_a_result_records_the_installed_versions_importlib_metadata_reads():
+    from importlib import metadata
+
+    from ocp.result import versions
+
+    assert versions() == {name: metadata.version(name) for name in ("getup-trajopt", "casadi", "pin", "numpy")}
+
+
 def _schema_1(result, directory):
     """The files an older getup wrote: no schema, definition, model, grids or versions."""
     result.save(directory)

@@ -14,6 +14,7 @@ import casadi as ca
 import numpy as np
 from cachetools import LRUCache
 
+from ocp.assembly import Functions
 from ocp.codegen import compile_functions
 from robot.contact import ContactModel
 
@@ -51,8 +52,11 @@ class Integrator:
         none = ca.SX(0, 1)
         dae = self.dae = ca.Function("fidelity_dae", [s, x, ca.SX.sym("z", 0), p, ca.SX.sym("u", 0)],
                                      [dt * rhs, none, none, none], ca.dyn_in(), ca.dyn_out())
-        if compiled:
-            dae = compile_functions({"fidelity": {"dae": dae, "jac": dae.jacobian()}})["fidelity"]["dae"]
+        if compiled:  # keyed by the ODE alone: its Jacobian (casadi's) is built only to be compiled
+            group = Functions({"eval": dae.name(), "dae": dae.name(), "jac": f"jac_{dae.name()}"},
+                              {"eval": lambda: self.dae, "dae": lambda: self.dae, "jac": self.dae.jacobian})
+            derivation = ["dae is eval itself, jac is casadi's jacobian() of it"]
+            dae = compile_functions({"fidelity": group}, fingerprints={"fidelity": derivation})["fidelity"]["dae"]
         options = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
                    "disable_internal_warnings": True}
         self.integrator = ca.integrator("fidelity", "cvodes", dae, 0.0, 1.0, options)

@@ -1,10 +1,11 @@
 """What is built once and kept on disk between processes: where (:func:`cache_root`) and how
 (:func:`remembered`).
 
-Two things are kept: the compiled NLP derivatives (:mod:`ocp.codegen`, its own self-checking
-folders) and the robot models the Pinocchio backend builds (:func:`remembered`), so that a new
+Three things are kept: the compiled NLP derivatives (:mod:`ocp.codegen`, its own self-checking
+folders), the robot models the Pinocchio backend builds (:func:`remembered`), so that a new
 process loads its model instead of importing Pinocchio, parsing the URDF three times and running
-the compiled extension (``benchmarks/process.py`` measures what that saves).
+the compiled extension, and the postures :func:`robot.postures.nearest_feasible` searches
+(``benchmarks/process.py`` measures what that saves).
 """
 
 from __future__ import annotations

@@ -239,10 +239,13 @@ def nearest_feasible(
     if _feasible(load, q, 0.0, bounds, foot):
         return q, 0.0
     # The scan takes 20 ms, each process: kept on disk, keyed by all it reads (the serialized
-    # static load is the model, the contacts and their law) and by the code that does it.
-    parts = ["nearest_feasible", load.serialize(), q.tobytes(), repr(bounds), repr(foot), repr(float(max_shift)),
-             repr(float(step)), contacts, _sources()]
-    shift = remembered("postures", parts, lambda: _scan(load, q, bounds, contacts, foot, max_shift, step))
+    # static load, a pure SX graph, is the model, the contacts and their law) and by the code that does it.
+    search = functools.partial(_scan, load, q, bounds, contacts, foot, max_shift, step)
+    if load.find_functions():  # it calls other Functions (a Callback serializes as its name alone): not kept
+        shift = search()
+    else:
+        shift = remembered("postures", ["nearest_feasible", load.serialize(), q.tobytes(), repr(bounds), repr(foot),
+                                        repr(float(max_shift)), repr(float(step)), contacts, _sources()], search)
     return _shifted(q, shift), shift
 
 

@@ -142,3 +142,35 @@ def test_a_searched_posture_is_read_back_from_disk_and_keyed_by_what_it_reads(mo
     kept[0].write_bytes(b"cut")  # an unreadable file is searched again, and said so
     with pytest.warns(UserWarning, match="cannot be read back"):
         assert postures.nearest_feasible(model, q0, contacts)[1] == shift
+
+
+def test_a_static_load_that_calls_other_functions_is_searched_and_not_kept(models, tmp_path, monkeypatch):
+    """Two Callbacks serialize alike whatever they compute: their search cannot be keyed."""
+    import casadi as ca
+
+    model, q0, contacts = models["closed_form"], postures.nominal("supine"), postures.CONTACTS["supine"]
+    monkeypatch.setenv("GETUP_CACHE", str(tmp_path / "plain"))
+    expected = postures.nearest_feasible(model, q0, contacts)[1]
+    plain = postures._static_load_function(model, contacts, postures.ContactModel())
+
+    class Load(ca.Callback):
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.construct("load", {})
+
+        def get_sparsity_in(self, i):
+            return ca.Sparsity.dense(model.nq, 1)
+
+        def get_sparsity_out(self, i):
+            return ca.Sparsity.dense(3, 1)
+
+        def eval(self, args):
+            return [plain(args[0])]
+
+    load = Load()
+    q = ca.MX.sym("q", model.nq)
+    wrapped = ca.Function("static_foot_load", [q], [load(q)])
+    monkeypatch.setattr(postures, "_static_load_function", lambda *args: wrapped)
+    monkeypatch.setenv("GETUP_CACHE", str(tmp_path / "wrapped"))
+    assert postures.nearest_feasible(model, q0, contacts)[1] == expected  # searched through the Callback
+    assert not (tmp_path / "wrapped" / "postures").exists()

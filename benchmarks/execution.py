@@ -1,5 +1,5 @@
 """The four reference motions executed in MuJoCo with real feet: open loop, feedback on the plan,
-re-planned (RTI); and a static posture's contact forces against the plan's contact law.
+re-planned (RTI, or Ipopt with ``--modes ipopt``); and a static posture's contact forces against the plan's contact law.
 
     python benchmarks/execution.py [--tasks NAME ...] [--margin M] [--friction MU] [--modes ...] [--plans DIR]
 
@@ -30,6 +30,8 @@ from ocp.result import Result
 sys.path.insert(0, str(Path(__file__).parent))
 from sections import machine, write_section  # noqa: E402
 
+MODES = ("open_loop", "feedback", "rti")  # the controllers of the README's table
+
 
 def _row(task, how, run):
     sim, engine = run.validation["simulation"], run.validation["engine"]
@@ -37,7 +39,10 @@ def _row(task, how, run):
     failed = "-" if failure is None else f"{failure['time']:.2f} s: {failure['what']}"
     times = run.validation.get("mpc") or {}
     replans = "-"
-    if times:
+    if times and times.get("mode") == "ipopt":
+        replans = (f"{1000 * times['p50']:.0f} / {1000 * times['p95']:.0f} ({times['failed']} of "
+                   f"{len(times['periods'])} Ipopt re-plans failed)")
+    elif times:
         steps = sum(r["solver"] == "rti" for r in times["periods"])
         bad = sum(times["fallbacks"].values())  # each failed QP took a fallback (README, "Closed loop")
         replans = f"{1000 * times['p50']:.0f} / {1000 * times['p95']:.0f} ({bad} of {steps} QPs failed)"
@@ -71,7 +76,9 @@ def main() -> None:
     parser.add_argument("--margin", type=float, default=FOOT_MARGIN)
     parser.add_argument("--friction", type=float, default=None,
                         help="the planned foot's friction coefficient (default: the floor's, the thesis's mu)")
-    parser.add_argument("--modes", nargs="+", default=["open_loop", "feedback", "rti"])
+    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=[*MODES, "ipopt"],
+                        help="open_loop, feedback (a PD on the plan), rti (one SQP step per period), ipopt (a "
+                             "full re-solve per period, stopped at 100 iterations); default: the first three")
     parser.add_argument("--plans", type=Path, default=None,
                         help="a folder to keep the plans in and take them from on the next run")
     args = parser.parse_args()
@@ -86,7 +93,9 @@ def main() -> None:
              + ", run on MuJoCo (a foot free in the plane) over T + 1 s: the plan's torques (open "
              "loop), plus a PD on the plan (feedback), re-planned every 25 ms from MuJoCo's joints by one SQP step "
              "on the whole sole (rti; a failed QP takes the fallbacks of `getup mpc`, the shifted previous plan "
-             "last). A run reaches the goal with every joint within 2 deg, rates under 0.05 rad/s, the "
+             "last)" + (" or by Ipopt from the shifted previous re-plan (ipopt: at most 100 iterations, a failed "
+                        "re-plan ends the run)" if "ipopt" in args.modes else "")
+             + ". A run reaches the goal with every joint within 2 deg, rates under 0.05 rad/s, the "
              "foot within 1 deg of flat and 5 mm of where it started.", "",
              "| task | controller | reaches the goal | failure | worst tilt (deg) | worst slip (mm) | re-plan p50 / p95 (ms), failed QPs |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
@@ -112,8 +121,8 @@ def main() -> None:
         uses.append(f"| {name} | {np.max(np.abs(force[:, 0]) / force[:, 1]):.3f} | {cop.min():.3f} to {cop.max():.3f} | "
                     f"{force[:, 1].min():.0f} |")
         for how in args.modes:
-            if how == "rti":
-                run = mpc.closed_loop(plan, model, engine="mujoco", mode="rti", open_loop=False,
+            if how in mpc.MODES:
+                run = mpc.closed_loop(plan, model, engine="mujoco", mode=how, open_loop=False,
                                       replan_task=base)["closed_loop"]  # re-plans on the whole sole
             else:
                 run = execute(plan, model, engine="mujoco", controller=how, settle=1.0)
@@ -126,6 +135,7 @@ def main() -> None:
     # the default margin's run is the section the README quotes; any other margin's is a section of its own
     name = "execution" if args.margin == FOOT_MARGIN else f"execution-margin-{args.margin:g}"
     name += "" if args.friction is None else f"-friction-{args.friction:g}"
+    name += "-ipopt" if "ipopt" in args.modes else ""  # a run with Ipopt's re-plans is kept beside the README's
     print(f"wrote {write_section(name, text)}")
 
 

@@ -93,7 +93,10 @@ class Functions(Mapping):
 
     def __getitem__(self, kind: str) -> ca.Function:
         if kind not in self._built:
-            self._built[kind] = self._builders[kind]()  # KeyError for a kind it does not have
+            built = self._builders[kind]()  # KeyError for a kind it does not have
+            if built.name() != self._names[kind]:  # a library is searched by the declared name
+                raise RuntimeError(f"the {kind} Function is called {built.name()!r}, declared {self._names[kind]!r}")
+            self._built[kind] = built
         return self._built[kind]
 
     def __iter__(self):

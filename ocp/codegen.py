@@ -60,7 +60,7 @@ def compile_functions(functions: dict[str, dict[str, ca.Function]], flags: tuple
     loaded = _load(root / "ocp" / key / LIBRARY, key, wanted)
     if loaded is None:
         # Only now is every Function built (a lazy group, ocp.assembly.Functions, builds on reading).
-        compiled = [group[kind] for group in functions.values() for kind in _names(group) if kind != "eval"]
+        compiled = [functions[stage][kind] for stage, group in names.items() for kind in group if kind != "eval"]
         try:
             library = _build(root, key, compiled, flags, log)
         except _Unusable as e:

@@ -245,7 +245,7 @@ def nearest_feasible(
         shift = search()
     else:
         shift = remembered("postures", ["nearest_feasible", load.serialize(), q.tobytes(), repr(bounds), repr(foot),
-                                        repr(float(max_shift)), repr(float(step)), contacts, _sources()], search)
+                                        repr(float(max_shift)), repr(float(step)), _sources()], search)
     return _shifted(q, shift), shift
 
 

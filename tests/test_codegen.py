@@ -137,6 +137,17 @@ def test_a_warm_stage_derives_nothing_and_its_nlp_reads_the_patterns_from_the_li
             np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-12, atol=1e-12)
 
 
+def test_a_lazy_group_refuses_a_function_named_unlike_its_declared_name():
+    from ocp.assembly import Functions
+
+    x = ca.SX.sym("x")
+    group = Functions({"eval": "s_eval", "grad": "s_grad"},
+                      {"eval": lambda: ca.Function("s_eval", [x], [x]), "grad": lambda: ca.Function("other", [x], [x])})
+    assert group["eval"].name() == "s_eval" and list(group) == ["eval", "grad"]
+    with pytest.raises(RuntimeError, match="the grad Function is called 'other', declared 's_grad'"):
+        group["grad"]  # a library would be searched for s_grad and not hold it
+
+
 def test_a_stage_that_derives_its_own_way_is_keyed_by_its_serialized_functions():
     from ocp.assembly import Stage
 

@@ -2,12 +2,14 @@
 re-planned (RTI, or Ipopt with ``--modes ipopt``); and a static posture's contact forces against the plan's contact law.
 
     python benchmarks/execution.py [--tasks NAME ...] [--margin M] [--friction MU] [--modes ...] [--plans DIR]
+    python benchmarks/execution.py --timesteps 0.001 0.0005 ... [--tasks NAME ...] [--plans DIR]
 
 Each task is planned at N = 200 (the closed loop's 25 ms period) with the feet's centre of
 pressure ``--margin`` m inside the sole (0.02 by default; 0 is the thesis's foot constraint)
 and, with ``--friction``, the ankle's force within a friction coefficient below the floor's (a
 friction margin), then run on MuJoCo over T + 1 s. Prints the tables and writes them as BENCHMARKS.md's section
-"execution".
+"execution". With ``--timesteps``, instead: the feedback on each plan run at each MuJoCo step,
+to show where the executed motion stops depending on the step (section "execution-timestep").
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 import robot
 from ocp import mpc, strategies
 from ocp.engines.execute import Hold, execute
-from ocp.engines.mujoco import FOOT_MARGIN, MujocoPlant
+from ocp.engines.mujoco import FOOT_MARGIN, TIMESTEP, MujocoPlant
 from ocp.humanoid.tasks import TASK_NAMES, humanoid_task, with_foot, with_foot_margin
 from ocp.result import Result
 
@@ -33,10 +35,14 @@ from sections import machine, write_section  # noqa: E402
 MODES = ("open_loop", "feedback", "rti")  # the controllers of the README's table
 
 
+def _failed(run) -> str:
+    failure = run.validation["simulation"]["failure"]
+    return "-" if failure is None else f"{failure['time']:.2f} s: {failure['what']}"
+
+
 def _row(task, how, run):
-    sim, engine = run.validation["simulation"], run.validation["engine"]
-    failure = sim["failure"]
-    failed = "-" if failure is None else f"{failure['time']:.2f} s: {failure['what']}"
+    engine = run.validation["engine"]
+    failed = _failed(run)
     times = run.validation.get("mpc") or {}
     replans = "-"
     if times and times.get("mode") == "ipopt":
@@ -50,15 +56,15 @@ def _row(task, how, run):
             f"{math.degrees(engine['worst_tilt']):.2f} | {1000 * engine['worst_slip']:.1f} | {replans} |")
 
 
-def static_table(model) -> list[str]:
+def static_table(model, timestep: float = TIMESTEP) -> list[str]:
     """Each lying posture held still 1.5 s: the supports' normal forces, law against MuJoCo."""
     lines = ["| posture | point | law F_n (N) | MuJoCo F_n (N) | MuJoCo F_t (N) |", "| --- | --- | --- | --- | --- |"]
     for name, end in (("supine_to_standing", "start"), ("prone_to_standing", "start")):
         task = humanoid_task(name)
         q = np.array(getattr(task, end))
         heights = np.array(model.points(q))[1]
-        run = MujocoPlant(model, task).run(q, np.zeros(model.nq), Hold(model, task, q),
-                                           0.002, 1.5)
+        run = MujocoPlant(model, task, timestep=timestep).run(q, np.zeros(model.nq), Hold(model, task, q),
+                                                              0.002, 1.5)
         held = run.forces[-100:].mean(axis=0)
         supports = {p: float(np.array(task.contact.forces(heights[model.point_index(p)], 0.0)).ravel()[1])
                     for p in task.contacts}
@@ -68,6 +74,53 @@ def static_table(model) -> list[str]:
             k = model.point_index(point if point != "sole" else "ankle")
             lines.append(f"| {name.split('_')[0]} | {point} | {law:.0f} | {held[k, 1]:.0f} | {held[k, 0]:.0f} |")
     return lines
+
+
+def plan_for(name, model, margin, friction, plans):
+    """The task's plan at N = 200 under the foot's margins (kept in ``plans`` if given), and
+    the task re-plans use (the whole sole)."""
+    base = humanoid_task(name).with_options(N=200)
+    task = with_foot_margin(base, margin)
+    mu = "" if friction is None else f"_mu_{friction:g}"
+    if mu:
+        task = with_foot(task, mu=friction)
+    kept = plans / f"{name}_margin_{margin:g}{mu}" if plans else None
+    if kept and (kept / "result.json").is_file() and Result.load(kept).definition == task:
+        plan = Result.load(kept)
+    else:
+        plan = strategies.solve(task, model=model, fidelity=False)
+        if kept:
+            plan.save(kept)
+    print(plan.summary(), flush=True)
+    return plan, base
+
+
+def timestep_table(args, model) -> str:
+    """Feedback on each plan at each MuJoCo step: the executed motion against the step."""
+    lines = [f"## MuJoCo's time step (`python benchmarks/execution.py --timesteps ...`, {time.strftime('%Y-%m-%d')})",
+             "", f"{machine()}. Each task planned at N = 200 with the feet's centre of pressure {args.margin:g} m "
+             "inside the sole, run on MuJoCo over T + 1 s with feedback on the plan, at each time step (the "
+             f"plant's default: {1000 * TIMESTEP:g} ms). Sole off the floor: the share of the plan's T "
+             "(2 ms samples) in which neither sole sphere touches; MuJoCo (s): the run's wall time, "
+             "controller included.", "",
+             "| task | step (ms) | reaches the goal | failure | worst tilt (deg) | worst slip (mm) | sole off the floor (%) | MuJoCo (s) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name in args.tasks:
+        plan, _ = plan_for(name, model, args.margin, args.friction, args.plans)
+        for step in args.timesteps:
+            run = execute(plan, model, engine="mujoco", controller="feedback", settle=1.0, timestep=step)
+            sim, engine = run.validation["simulation"], run.validation["engine"]
+            sole = np.asarray(run.series["sole"])
+            during = np.asarray(run.t[:-1]) <= plan.t[-1]
+            off = float(np.mean(sole[during][:, [1, 3]].sum(axis=1) <= 0.0))
+            lines.append(f"| {name} | {1000 * step:g} | {'yes' if run.success else 'no'} | {_failed(run)} | "
+                         f"{math.degrees(engine['worst_tilt']):.2f} | {1000 * engine['worst_slip']:.1f} | "
+                         f"{100 * off:.1f} | {sim['wall_time']:.1f} |")
+            print(lines[-1], flush=True)
+    for step in args.timesteps:
+        lines += ["", f"Static postures held still at a {1000 * step:g} ms step (as in \"Plans executed in MuJoCo\"):", ""]
+        lines += static_table(model, step)
+    return "\n".join(lines) + "\n"
 
 
 def main() -> None:
@@ -81,8 +134,15 @@ def main() -> None:
                              "full re-solve per period, stopped at 100 iterations); default: the first three")
     parser.add_argument("--plans", type=Path, default=None,
                         help="a folder to keep the plans in and take them from on the next run")
+    parser.add_argument("--timesteps", nargs="+", type=float, default=None,
+                        help="instead of the controllers' table: feedback on each plan at each of these MuJoCo steps (s)")
     args = parser.parse_args()
     model = robot.humanoid("pinocchio")
+    if args.timesteps:
+        text = timestep_table(args, model)
+        print(text)
+        print(f"wrote {write_section('execution-timestep', text)}")
+        return
     static = static_table(model)  # first: the quick part fails before the long one
     print("\n".join(static), flush=True)
     lines = [f"## Plans executed in MuJoCo with real feet (`python benchmarks/execution.py`, {time.strftime('%Y-%m-%d')})",
@@ -103,19 +163,7 @@ def main() -> None:
             "| task | largest planned \\|F_t\\| / F_n | planned centre of pressure (m, toe < 0) | smallest F_n (N) |",
             "| --- | --- | --- | --- |"]
     for name in args.tasks:
-        base = humanoid_task(name).with_options(N=200)
-        task = with_foot_margin(base, args.margin)
-        mu = "" if args.friction is None else f"_mu_{args.friction:g}"
-        if mu:
-            task = with_foot(task, mu=args.friction)
-        kept = args.plans / f"{name}_margin_{args.margin:g}{mu}" if args.plans else None
-        if kept and (kept / "result.json").is_file() and Result.load(kept).definition == task:
-            plan = Result.load(kept)
-        else:
-            plan = strategies.solve(task, model=model, fidelity=False)
-            if kept:
-                plan.save(kept)
-        print(plan.summary(), flush=True)
+        plan, base = plan_for(name, model, args.margin, args.friction, args.plans)
         force = plan.base_reaction
         cop = plan.u[:, 0] / force[:, 1]
         uses.append(f"| {name} | {np.max(np.abs(force[:, 0]) / force[:, 1]):.3f} | {cop.min():.3f} to {cop.max():.3f} | "

@@ -21,9 +21,12 @@ from ocp.problem import Problem
 from ocp.result import Result
 
 
-#: N: how far MuJoCo's normal force at a resting support may be from the contact law's: 15 % of the
+#: N: how far MuJoCo's normal force at a resting support may be from the contact law's: 10 % of the
 #: humanoid's 697 N weight (README, "MuJoCo", has the measured differences: benchmarks/execution.py).
-STATIC_TOL = 105.0
+STATIC_TOL = 70.0
+#: N: the tangential force MuJoCo may lock into a resting support, where the law has none: at a 1 ms
+#: step the supine sole and hip held 152 and 112 N (the step's artefact, ocp.engines.mujoco.TIMESTEP).
+STATIC_FRICTION_TOL = 35.0
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +67,9 @@ def test_the_foot_is_a_body_free_in_the_plane_with_the_thesis_sole(supine):
 @pytest.mark.parametrize("name", ["supine_to_standing", "prone_to_standing"])
 def test_a_static_posture_bears_on_mujoco_s_floor_as_on_the_contact_law(name):
     """The start posture held still: MuJoCo's normal force at each support is within STATIC_TOL
-    of the law's at the plan's heights, and the posture does not move (a broken model would drop
-    the trunk, or put the weight elsewhere)."""
+    of the law's at the plan's heights, its tangential force within STATIC_FRICTION_TOL of the
+    law's zero, and the posture does not move (a broken model would drop the trunk, or put the
+    weight elsewhere)."""
     model, task = robot.humanoid("pinocchio"), humanoid_task(name)
     q = np.array(task.start)
     heights = np.array(model.points(q))[1]
@@ -79,6 +83,7 @@ def test_a_static_posture_bears_on_mujoco_s_floor_as_on_the_contact_law(name):
     for point in task.contacts:
         k = model.point_index(point)
         assert abs(held[k, 1] - forces[1, k]) < STATIC_TOL, (point, held[k], forces[:, k])
+    assert np.abs(held[:, 0]).max() < STATIC_FRICTION_TOL, held
     assert np.abs(run.q[-1] - q).max() < np.radians(3.0)
     weight = model.total_mass * 9.81
     # the sole's force is the ankle's (the plan's base reaction): with the supports, the whole weight
@@ -154,3 +159,21 @@ def test_bad_engines_and_plans_are_named(tmp_path, capsys, supine):
     assert main(["mpc", "robot/examples/acrobot.toml", "--foot-margin", "0.02", "--out", str(tmp_path / "o")]) == BAD_INPUT
     assert "has no feet" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+    model = robot.humanoid("pinocchio")
+    with pytest.raises(ValueError, match=r"the mujoco plant takes the options sample, timestep, not tol"):
+        plant("mujoco", model, supine, tol=1e-6)
+    for step in (0.0, float("nan"), 0.003):  # MuJoCo needs its 5 ms contact time constant over two steps
+        with pytest.raises(ValueError, match=r"timestep must be a number of seconds in \(0, 0.0025\]"):
+            MujocoPlant(model, supine, timestep=step)
+    with pytest.raises(ValueError, match="sample must be at least MuJoCo's step of 0.001 s"):
+        MujocoPlant(model, supine, timestep=0.001, sample=0.0005)
+
+
+def test_the_plant_runs_at_the_step_it_is_given(supine):
+    model = robot.humanoid("pinocchio")
+    sim = MujocoPlant(model, supine, timestep=0.0005)
+    assert sim.mj.opt.timestep == pytest.approx(0.0005) and sim.every == 4
+    q = np.array(supine.start)
+    run = sim.run(q, np.zeros(model.nq), Hold(model, supine, q), 0.002, 0.02)
+    assert run.validation["engine"]["timestep"] == 0.0005
+    np.testing.assert_allclose(np.diff(run.t), 0.002)

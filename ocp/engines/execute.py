@@ -21,7 +21,7 @@ from ocp.mpc.replan import SETTLE, OpenLoop
 from robot import postures
 
 CONTROLLERS = ("open_loop", "feedback")
-FEEDBACK_PERIOD = 0.001  # s: the PD's rate (MuJoCo's step)
+FEEDBACK_PERIOD = 0.001  # s: how often the PD takes the plan's next reference (MuJoCo applies the PD every step)
 
 
 class PlanFeedback:
@@ -72,9 +72,10 @@ def static_torques(model, task, q) -> np.ndarray:
 
 
 def execute(plan, model, engine: str = "mujoco", controller: str = "feedback", push=None, settle: float = SETTLE,
-            log=None):
+            log=None, **options):
     """``plan`` (a successful Result) run on the plant ``engine`` by ``controller`` (one of
-    :data:`CONTROLLERS`) under ``push``, over its T plus ``settle`` s: the executed Result."""
+    :data:`CONTROLLERS`) under ``push``, over its T plus ``settle`` s: the executed Result.
+    ``options`` are the plant's own (:func:`ocp.engines.plant`: MuJoCo's sample and timestep)."""
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {controller!r}")
     if not plan.success:
@@ -82,7 +83,8 @@ def execute(plan, model, engine: str = "mujoco", controller: str = "feedback", p
     if not (isinstance(settle, (int, float)) and math.isfinite(settle) and settle >= 0):
         raise ValueError(f"settle must be a non-negative number of seconds, got {settle!r}")
     task = plan.definition
-    plant = engines.plant(engine, model, task, plan=plan, push=push, inactive=plan.options.get("inactive", "minimal"))
+    plant = engines.plant(engine, model, task, plan=plan, push=push, inactive=plan.options.get("inactive", "minimal"),
+                          **options)
     if controller == "open_loop":
         law, period = OpenLoop(plan), plan.t[-1] / (len(plan.t) - 1)
     else:

@@ -18,7 +18,7 @@ What the MJCF adds to the URDF's links (same masses, inertias and joints):
   level where the points touch. Spheres touch only the floor, never each other.
 - **Motors** on the joints with the task's torque bounds (on the motor's whole force: a servo's
   PD too, see :meth:`MujocoPlant.run`), **gravity** along the model's, a
-  :data:`TIMESTEP` of 1 ms with the implicit-in-velocity integrator.
+  :data:`TIMESTEP` of 0.1 ms with the implicit-in-velocity integrator.
 
 Contact parameters, against the plan's law (``robot.contact``: F0, kappa, mu, xdot_ref). The
 friction coefficient is the law's mu, on an elliptic cone (condim 3) with ``impratio`` 10: the
@@ -58,7 +58,10 @@ TOUCH = 0.005
 FOOT_MARGIN = 0.02
 FOOT_MASS = 1.0  # kg: the foot's (about 1.4 % of the body's 71 kg; the plan has none)
 FOOT_THICKNESS = 2 * RADIUS  # m: the sole's box, for its inertia
-TIMESTEP = 0.001  # s
+#: s: MuJoCo's step. At 1 ms the light foot under the ankle's stiff servo hops (off the floor in
+#: 9 % of prone -> standing's samples, 124 mm of slip); from 0.25 ms down the executed motion no
+#: longer depends on the step (benchmarks/execution.py --timesteps, BENCHMARKS.md).
+TIMESTEP = 0.0001
 SOLREF = (0.005, 1.0)  # s, -: MuJoCo's contact time constant and damping ratio
 IMPRATIO = 10.0  # MuJoCo's friction against normal impedance: stiffer friction, less creep
 FOOT_JOINTS = ("foot_x", "foot_y", "foot_tilt")
@@ -94,16 +97,16 @@ def _vec(values) -> str:
     return " ".join(f"{float(v):.12g}" for v in values)
 
 
-def mjcf(model, task, foot=None) -> str:
+def mjcf(model, task, foot=None, timestep: float = TIMESTEP) -> str:
     """The MuJoCo model (MJCF text) of ``model`` (a robot.Model, through its URDF) for ``task``
     (its contact law's mu, its torque bounds): with a foot free in the plane if ``foot`` (a
-    :class:`robot.foot.Foot`) is given, else the base welded as in the plan."""
+    :class:`robot.foot.Foot`) is given, else the base welded as in the plan; ``timestep`` in s."""
     from ocp.formulation import input_bounds
 
     root = _urdf_to_mjcf(model.urdf)
     gravity = np.zeros(3)
     gravity[:2] = np.asarray(model.gravity_vector, dtype=float).ravel()[:2]
-    ET.SubElement(root, "option", timestep=f"{TIMESTEP:g}", gravity=_vec(gravity), integrator="implicitfast",
+    ET.SubElement(root, "option", timestep=f"{timestep:.12g}", gravity=_vec(gravity), integrator="implicitfast",
                   cone="elliptic", impratio=f"{IMPRATIO:g}")
     mu = float(task.contact.mu)
     contact = {"condim": "3", "friction": f"{mu:g} 0.005 0.0001", "solref": _vec(SOLREF)}
@@ -190,22 +193,26 @@ class MujocoPlant:
 
     name = "mujoco"
 
-    def __init__(self, model, task, plan=None, push=None, sample: float = SAMPLE):
+    def __init__(self, model, task, plan=None, push=None, sample: float = SAMPLE, timestep: float = TIMESTEP):
         import mujoco
 
         from ocp.fidelity.simulate import link_index
         from ocp.formulation import joint_bounds
         from ocp.humanoid.tasks import foot_of
 
-        if not sample >= TIMESTEP:
-            raise ValueError(f"sample must be at least MuJoCo's step of {TIMESTEP:g} s, got {sample}")
+        if not (isinstance(timestep, (int, float)) and 0 < timestep <= SOLREF[0] / 2):
+            # MuJoCo resolves a soft constraint only with its time constant at least two steps
+            raise ValueError(f"timestep must be a number of seconds in (0, {SOLREF[0] / 2:g}], got {timestep!r}")
+        if not sample >= timestep:
+            raise ValueError(f"sample must be at least MuJoCo's step of {timestep:g} s, got {sample}")
         self.model, self.task, self.plan, self.push = model, task, plan, push
+        self.timestep = float(timestep)
         self.foot = foot_of(task)
-        self.xml = mjcf(model, task, self.foot)
+        self.xml = mjcf(model, task, self.foot, self.timestep)
         self.mj = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.mj)
-        self.every = max(1, int(round(sample / TIMESTEP)))
-        self.sample = self.every * TIMESTEP
+        self.every = max(1, int(round(sample / self.timestep)))
+        self.sample = self.every * self.timestep
         joint = lambda name: self.mj.joint(name)  # noqa: E731
         self.joints = joint_names(model)
         self.qpos = np.array([joint(n).qposadr[0] for n in self.joints])
@@ -295,8 +302,8 @@ class MujocoPlant:
         """The controller's torques for the coming period. A servo (a controller with
         ``servo(t, q, v)``: feedforward u, reference q and v, gains kp and kd per joint) becomes the
         motors' affine law u + kp (q_ref - q) + kd (v_ref - v), which MuJoCo integrates with
-        its damping implicit: the stiff PD on the light foot would make an explicit one
-        unstable at 1 ms. Any other controller's u is applied as it is."""
+        its damping implicit (the stiff PD's damping on the light foot would make an explicit one
+        unstable). Any other controller's u is applied as it is."""
         bias = self.mj.actuator_biasprm
         if hasattr(controller, "servo"):
             u, q_ref, v_ref, kp, kd = controller.servo(t, *self.state())
@@ -319,7 +326,8 @@ class MujocoPlant:
 
         if not (period > 0 and math.isfinite(period)):
             raise ValueError(f"period must be a positive number of seconds, got {period}")
-        steps_per_period = max(1, int(round(period / TIMESTEP)))
+        dt = self.timestep
+        steps_per_period = max(1, int(round(period / dt)))
         self.reset(q0, v0)
         started = time.perf_counter()
         record = {k: [] for k in ("t", "q", "v", "points", "foot", "u", "forces", "sole")}
@@ -334,10 +342,10 @@ class MujocoPlant:
             record["foot"].append(self.foot_pose())
 
         sample(0.0)
-        n_steps = int(round(duration / TIMESTEP))
+        n_steps = int(round(duration / dt))
         step = 0
         while step < n_steps and failure is None:
-            t = step * TIMESTEP
+            t = step * dt
             if step % steps_per_period == 0:
                 try:
                     self._command(controller, t)
@@ -345,7 +353,7 @@ class MujocoPlant:
                     failure = {"time": err.time, "what": err.what}
                     break
             if self.push_body is not None:
-                self.data.xfrc_applied[self.push_body, :2] = self.push.at(t + 0.5 * TIMESTEP)
+                self.data.xfrc_applied[self.push_body, :2] = self.push.at(t + 0.5 * dt)
             if step % self.every == 0:  # the forces acting over this output step, at its start
                 points, sole = self.contact_forces()
                 record["u"].append(self.data.actuator_force.copy())
@@ -354,10 +362,10 @@ class MujocoPlant:
             mujoco.mj_step(self.mj, self.data)
             step += 1
             if step % self.every == 0:
-                sample(step * TIMESTEP)
-                what = self._failure(step * TIMESTEP)
+                sample(step * dt)
+                what = self._failure(step * dt)
                 if what:
-                    failure = {"time": step * TIMESTEP, "what": what}
+                    failure = {"time": step * dt, "what": what}
         if len(record["t"]) < 2:
             raise Violation(0.0, f"the run failed before its first output step: {failure['what']}")
         n = len(record["t"])
@@ -414,7 +422,7 @@ class MujocoPlant:
                 "wall_time": wall_time,
             },
             "engine": {
-                "name": "mujoco", "version": mujoco.__version__, "timestep": TIMESTEP, "solref": list(SOLREF),
+                "name": "mujoco", "version": mujoco.__version__, "timestep": self.timestep, "solref": list(SOLREF),
                 "impratio": IMPRATIO, "touch": TOUCH,
                 "radius": RADIUS, "foot_mass": FOOT_MASS if self.foot else None,
                 "worst_tilt": float(tilt.max()), "worst_slip": float(slip.max()),

@@ -76,6 +76,26 @@ def static_table(model, timestep: float = TIMESTEP) -> list[str]:
     return lines
 
 
+BEFORE = 0.1  # s: how long before a failure the forces are compared
+
+
+def at_failure(name, plan, run) -> list[str]:
+    """Rows of a failed run, BEFORE s before its failure: each planned support's height and
+    normal force in the plan against MuJoCo's, and the ankle torque planned and executed."""
+    failure = run.validation["simulation"]["failure"]
+    if failure is None:
+        return []
+    t = max(failure["time"] - BEFORE, 0.0)
+    j = min(int(t / (plan.t[1] - plan.t[0])), len(plan.u) - 1)  # the plan's interval
+    i = min(int(np.searchsorted(run.t, t)), len(run.u) - 1)  # MuJoCo's output step
+    names = list(plan.point_names)
+    supports = [(p, float(plan.points[j][1][names.index(p)]), plan.forces[j, names.index(p), 1],
+                 run.forces[i, names.index(p), 1]) for p in plan.definition.contacts]
+    supports.append(("sole", 0.0, plan.base_reaction[j, 1], run.base_reaction[i, 1]))
+    return [f"| {name} | {t:.2f} | {point} | {1000 * height:.1f} | {planned:.0f} | {executed:.0f} | "
+            f"{plan.u[j, 0]:.1f} | {run.u[i, 0]:.1f} |" for point, height, planned, executed in supports]
+
+
 def plan_for(name, model, margin, friction, plans):
     """The task's plan at N = 200 under the foot's margins (kept in ``plans`` if given), and
     the task re-plans use (the whole sole)."""
@@ -159,6 +179,10 @@ def main() -> None:
              "foot within 1 deg of flat and 5 mm of where it started.", "",
              "| task | controller | reaches the goal | failure | worst tilt (deg) | worst slip (mm) | re-plan p50 / p95 (ms), failed QPs |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
+    diagnosis = ["", f"Where feedback fails, {BEFORE:g} s before: each planned support's height and normal force, planned "
+              "and in MuJoCo, and the ankle torque (the sole's height is the ankle's):", "",
+              "| task | t (s) | support | planned height (mm) | planned F_n (N) | MuJoCo F_n (N) | planned ankle "
+              "torque (N m) | MuJoCo ankle torque (N m) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     uses = ["", "How the plans use the foot (the removed foot of §3.6, the plan's base reaction and ankle torque):", "",
             "| task | largest planned \\|F_t\\| / F_n | planned centre of pressure (m, toe < 0) | smallest F_n (N) |",
             "| --- | --- | --- | --- |"]
@@ -176,7 +200,9 @@ def main() -> None:
                 run = execute(plan, model, engine="mujoco", controller=how, settle=1.0)
             lines.append(_row(name, how.replace("_", " "), run))
             print(lines[-1], flush=True)
-    lines += uses + ["", "Static postures held still (the plan's static torques and a PD), the last 0.2 s of 1.5 s:", ""]
+            if how == "feedback":
+                diagnosis += at_failure(name, plan, run)
+    lines += (diagnosis if len(diagnosis) > 5 else []) + uses + ["", "Static postures held still (the plan's static torques and a PD), the last 0.2 s of 1.5 s:", ""]
     lines += static
     text = "\n".join(lines) + "\n"
     print(text)

@@ -160,7 +160,7 @@ def test_bad_engines_and_plans_are_named(tmp_path, capsys, supine):
     assert "has no feet" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
     model = robot.humanoid("pinocchio")
-    with pytest.raises(ValueError, match=r"the mujoco plant takes the options sample, timestep, not tol"):
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'tol'"):  # the simulator's, not MuJoCo's
         plant("mujoco", model, supine, tol=1e-6)
     for step in (0.0, float("nan"), 0.003):  # MuJoCo needs its 5 ms contact time constant over two steps
         with pytest.raises(ValueError, match=r"timestep must be a number of seconds in \(0, 0.0025\]"):

@@ -63,18 +63,14 @@ class SimulatorPlant:
 def plant(engine: str, model, task, plan=None, push=None, inactive: str = "minimal", **options):
     """The plant ``engine`` (one of :data:`ENGINES`) of ``model`` for ``task``; ``plan`` is what it
     executes (MuJoCo measures a fall against it), ``options`` the plant's own (the simulator's
-    sample and tol, MuJoCo's sample and timestep); one the plant does not know is refused."""
-    known = {"simulator": ("sample", "tol"), "mujoco": ("sample", "timestep")}.get(engine)
-    if known is None:
-        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    unknown = sorted(set(options) - set(known))
-    if unknown:
-        raise ValueError(f"the {engine} plant takes the options {', '.join(known)}, not {', '.join(unknown)}")
+    sample and tol, MuJoCo's sample and timestep: another is its constructor's TypeError)."""
     if engine == "simulator":
         return SimulatorPlant(model, task, push=push, inactive=inactive, **options)
-    from ocp.engines.mujoco import MujocoPlant
+    if engine == "mujoco":
+        from ocp.engines.mujoco import MujocoPlant
 
-    return MujocoPlant(model, task, plan=plan, push=push, **options)
+        return MujocoPlant(model, task, plan=plan, push=push, **options)
+    raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
 
 
 __all__ = ["DAMPING_RATIO", "ENGINES", "FREQUENCY", "SimulatorPlant", "check_servo", "plant", "servo_gains"]

@@ -77,6 +77,7 @@ def static_table(model, timestep: float = TIMESTEP) -> list[str]:
 
 
 BEFORE = 0.1  # s: how long before a failure the forces are compared
+LOADED = 50.0  # N: a support the plan loads this much should touch MuJoCo's floor
 
 
 def at_failure(name, plan, run) -> list[str]:
@@ -121,21 +122,29 @@ def timestep_table(args, model) -> str:
              "", f"{machine()}. Each task planned at N = 200 with the feet's centre of pressure {args.margin:g} m "
              "inside the sole, run on MuJoCo over T + 1 s with feedback on the plan, at each time step (the "
              f"plant's default: {1000 * TIMESTEP:g} ms). Sole off the floor: the share of the plan's T "
-             "(2 ms samples) in which neither sole sphere touches; MuJoCo (s): the run's wall time, "
+             "(2 ms samples) in which neither sole sphere touches; supports off: the share of the samples "
+             f"in which a support the plan loads with more than {LOADED:g} N carries nothing in MuJoCo (it bounces, or has not reached the floor); "
+             "MuJoCo (s): the run's wall time, "
              "controller included.", "",
-             "| task | step (ms) | reaches the goal | failure | worst tilt (deg) | worst slip (mm) | sole off the floor (%) | MuJoCo (s) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| task | step (ms) | reaches the goal | failure | worst tilt (deg) | worst slip (mm) | sole off the floor (%) "
+             "| supports off (%) | MuJoCo (s) |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name in args.tasks:
         plan, _ = plan_for(name, model, args.margin, args.friction, args.plans)
         for step in args.timesteps:
             run = execute(plan, model, engine="mujoco", controller="feedback", settle=1.0, timestep=step)
             sim, engine = run.validation["simulation"], run.validation["engine"]
             sole = np.asarray(run.series["sole"])
-            during = np.asarray(run.t[:-1]) <= plan.t[-1]
+            t = np.asarray(run.t[:-1])  # each output step's start, where its forces were read
+            during = t <= plan.t[-1]
             off = float(np.mean(sole[during][:, [1, 3]].sum(axis=1) <= 0.0))
+            # the other supports: samples where the plan's carries LOADED N and MuJoCo's nothing
+            k = [list(plan.point_names).index(p) for p in plan.definition.contacts]
+            interval = np.minimum((t[during] / (plan.t[1] - plan.t[0])).astype(int), len(plan.u) - 1)
+            loaded = plan.forces[interval][:, k, 1] > LOADED
+            bounce = float(np.mean(run.forces[during][:, k, 1][loaded] <= 0.0)) if loaded.any() else 0.0
             lines.append(f"| {name} | {1000 * step:g} | {'yes' if run.success else 'no'} | {_failed(run)} | "
                          f"{math.degrees(engine['worst_tilt']):.2f} | {1000 * engine['worst_slip']:.1f} | "
-                         f"{100 * off:.1f} | {sim['wall_time']:.1f} |")
+                         f"{100 * off:.1f} | {100 * bounce:.1f} | {sim['wall_time']:.1f} |")
             print(lines[-1], flush=True)
     for step in args.timesteps:
         lines += ["", f"Static postures held still at a {1000 * step:g} ms step (as in \"Plans executed in MuJoCo\"):", ""]

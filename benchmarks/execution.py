@@ -3,6 +3,7 @@ re-planned (RTI, or Ipopt with ``--modes ipopt``); and a static posture's contac
 
     python benchmarks/execution.py [--tasks NAME ...] [--margin M] [--friction MU] [--modes ...] [--plans DIR]
     python benchmarks/execution.py --timesteps 0.001 0.0005 ... [--tasks NAME ...] [--plans DIR]
+    python benchmarks/execution.py --servo-study [--tasks NAME ...] [--plans DIR]
 
 Each task is planned at N = 200 (the closed loop's 25 ms period) with the feet's centre of
 pressure ``--margin`` m inside the sole (0.02 by default; 0 is the thesis's foot constraint)
@@ -10,6 +11,9 @@ and, with ``--friction``, the ankle's force within a friction coefficient below 
 friction margin), then run on MuJoCo over T + 1 s. Prints the tables and writes them as BENCHMARKS.md's section
 "execution". With ``--timesteps``, instead: the feedback on each plan run at each MuJoCo step,
 to show where the executed motion stops depending on the step (section "execution-timestep").
+With ``--servo-study``: the feedback on each plan with stiffer servos on the arms, softer contacts
+at the points, and (lying-down tasks) a plan under a contact law that carries almost nothing from
+a distance, to show what makes the lying-down tasks tip (section "execution-servo").
 """
 
 from __future__ import annotations
@@ -25,9 +29,10 @@ import numpy as np
 import robot
 from ocp import mpc, strategies
 from ocp.engines.execute import Hold, execute
-from ocp.engines.mujoco import FOOT_MARGIN, TIMESTEP, MujocoPlant
+from ocp.engines.mujoco import FOOT_MARGIN, SOLREF, TIMESTEP, MujocoPlant
 from ocp.humanoid.tasks import TASK_NAMES, humanoid_task, with_foot, with_foot_margin
 from ocp.result import Result
+from robot.contact import ContactModel
 
 sys.path.insert(0, str(Path(__file__).parent))
 from sections import machine, write_section  # noqa: E402
@@ -97,15 +102,16 @@ def at_failure(name, plan, run) -> list[str]:
             f"{plan.u[j, 0]:.1f} | {run.u[i, 0]:.1f} |" for point, height, planned, executed in supports]
 
 
-def plan_for(name, model, margin, friction, plans):
-    """The task's plan at N = 200 under the foot's margins (kept in ``plans`` if given), and
-    the task re-plans use (the whole sole)."""
-    base = humanoid_task(name).with_options(N=200)
+def plan_for(name, model, margin, friction, plans, contact=None):
+    """The task's plan at N = 200 under the foot's margins and ``contact`` (a ContactModel; the
+    thesis's by default), kept in ``plans`` if given, and the task re-plans use (the whole sole)."""
+    base = humanoid_task(name, contact=contact).with_options(N=200)
     task = with_foot_margin(base, margin)
     mu = "" if friction is None else f"_mu_{friction:g}"
     if mu:
         task = with_foot(task, mu=friction)
-    kept = plans / f"{name}_margin_{margin:g}{mu}" if plans else None
+    law = "" if contact is None else f"_law_{contact.F0:g}_{contact.kappa:g}"
+    kept = plans / f"{name}_margin_{margin:g}{mu}{law}" if plans else None
     if kept and (kept / "result.json").is_file() and Result.load(kept).definition == task:
         plan = Result.load(kept)
     else:
@@ -114,6 +120,17 @@ def plan_for(name, model, margin, friction, plans):
             plan.save(kept)
     print(plan.summary(), flush=True)
     return plan, base
+
+
+def supports_off(plan, run) -> float:
+    """The share of the plan's samples in which a support the plan loads with more than LOADED N
+    carries nothing in ``run`` (it bounces, or has not reached the floor)."""
+    t = np.asarray(run.t[:-1])  # each output step's start, where its forces were read
+    during = t <= plan.t[-1]
+    k = [list(plan.point_names).index(p) for p in plan.definition.contacts]
+    interval = np.minimum((t[during] / (plan.t[1] - plan.t[0])).astype(int), len(plan.u) - 1)
+    loaded = plan.forces[interval][:, k, 1] > LOADED
+    return float(np.mean(run.forces[during][:, k, 1][loaded] <= 0.0)) if loaded.any() else 0.0
 
 
 def timestep_table(args, model) -> str:
@@ -137,11 +154,7 @@ def timestep_table(args, model) -> str:
             t = np.asarray(run.t[:-1])  # each output step's start, where its forces were read
             during = t <= plan.t[-1]
             off = float(np.mean(sole[during][:, [1, 3]].sum(axis=1) <= 0.0))
-            # the other supports: samples where the plan's carries LOADED N and MuJoCo's nothing
-            k = [list(plan.point_names).index(p) for p in plan.definition.contacts]
-            interval = np.minimum((t[during] / (plan.t[1] - plan.t[0])).astype(int), len(plan.u) - 1)
-            loaded = plan.forces[interval][:, k, 1] > LOADED
-            bounce = float(np.mean(run.forces[during][:, k, 1][loaded] <= 0.0)) if loaded.any() else 0.0
+            bounce = supports_off(plan, run)
             lines.append(f"| {name} | {1000 * step:g} | {'yes' if run.success else 'no'} | {_failed(run)} | "
                          f"{math.degrees(engine['worst_tilt']):.2f} | {1000 * engine['worst_slip']:.1f} | "
                          f"{100 * off:.1f} | {100 * bounce:.1f} | {sim['wall_time']:.1f} |")
@@ -150,6 +163,76 @@ def timestep_table(args, model) -> str:
         lines += ["", f"Static postures held still at a {1000 * step:g} ms step (as in \"Plans executed in MuJoCo\"):", ""]
         lines += static_table(model, step)
     return "\n".join(lines) + "\n"
+
+
+ARMS_HZ = (2.0, 4.0, 8.0, 12.0)  # Hz: the shoulder's and elbow's servo in the study; the other joints keep 2 Hz
+POINT_TIMECONSTS = (SOLREF[0], 0.02)  # s: the points' contact time constant in the study (the sole keeps 5 ms)
+#: A contact law of short range (23 N at 5 mm above the ground, against the thesis's law's 288 N):
+#: the plan's supports lean on the ground from a distance hardly at all.
+SHORT = ContactModel(F0=100.0)
+HOVER = 0.005  # m: a support this far above the ground that the plan loads leans on it from a distance
+
+
+def servo_table(args, model) -> str:
+    """Feedback on each plan with the arms' servo stiffer, the points' contacts softer and (the
+    lying-down tasks) a plan under :data:`SHORT`: which of them tip, slide or reach the goal."""
+    lines = [f"## What makes the lying-down tasks tip (`python benchmarks/execution.py --servo-study`, "
+             f"{time.strftime('%Y-%m-%d')})", "",
+             f"{machine()}. Each task planned at N = 200 with the feet's centre of pressure {args.margin:g} m inside the "
+             "sole, under the thesis's contact law or (the lying-down tasks) one of shorter range "
+             f"(F0 = {SHORT.F0:g} N, kappa = {SHORT.kappa:g} N/m; MuJoCo's points then touch where it carries "
+             "288 N, as under the thesis's), run on MuJoCo over T + 1 s with feedback on the plan: the servo at 2 Hz "
+             "on the ankle, knee and hip and at the given frequency on the shoulder and elbow, the points' contacts "
+             f"(not the sole's) with the given time constant (the default: {1000 * SOLREF[0]:g} ms). Plan leans from "
+             f"afar: the largest force the plan puts on a support {1000 * HOVER:g} mm or more above the ground. Largest "
+             "support force: the largest normal force MuJoCo found at a support other than the sole; supports off: "
+             f"the share of the samples in which a support the plan loads with more than {LOADED:g} N carries nothing "
+             "in MuJoCo. A run reaches the goal with every joint within 2 deg, rates under 0.05 rad/s, the foot "
+             "within 1 deg of flat and 5 mm of where it started (final slip).", "",
+             "| task | contact law | plan leans from afar (N) | shoulder, elbow servo (Hz) | points' time constant (ms) "
+             "| reaches the goal | failure | final joint error (deg) | worst tilt (deg) | worst / final slip (mm) "
+             "| largest support force (N) | supports off (%) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    notes = []
+    for name in args.tasks:
+        laws = [None] + ([SHORT] if name.startswith("standing_to") else [])
+        for contact in laws:
+            plan, _ = plan_for(name, model, args.margin, args.friction, args.plans, contact=contact)
+            k = [list(plan.point_names).index(p) for p in plan.definition.contacts]
+            heights = np.array([plan.points[j][1][k] for j in range(len(plan.u))])
+            afar = float(np.max(np.where(heights >= HOVER, plan.forces[:, k, 1], 0.0)))
+            law = "thesis" if contact is None else f"F0 {contact.F0:g}, kappa {contact.kappa:g}"
+            for arms in ARMS_HZ if contact is None else (ARMS_HZ[0], ARMS_HZ[-1]):
+                frequency = 2 * math.pi * np.array([2.0] * (model.nq - 2) + [arms, arms])
+                for timeconst in POINT_TIMECONSTS if contact is None else POINT_TIMECONSTS[:1]:
+                    run = execute(plan, model, engine="mujoco", controller="feedback", settle=1.0,
+                                  frequency=frequency, contact_timeconst=timeconst)
+                    engine = run.validation["engine"]
+                    error = math.degrees(float(np.max(np.abs(run.q[-1] - np.asarray(plan.definition.goal)))))
+                    largest = float(np.max(run.forces[:, k, 1]))
+                    lines.append(f"| {name} | {law} | {afar:.0f} | {arms:g} | {1000 * timeconst:g} | "
+                                 f"{'yes' if run.success else 'no'} | {_failed(run)} | {error:.1f} | "
+                                 f"{math.degrees(engine['worst_tilt']):.2f} | {1000 * engine['worst_slip']:.1f} / "
+                                 f"{1000 * engine['final_slip']:.1f} | {largest:.0f} | {100 * supports_off(plan, run):.0f} |")
+                    print(lines[-1], flush=True)
+                    failure = run.validation["simulation"]["failure"]
+                    if failure and contact is None and arms == ARMS_HZ[0] and timeconst == SOLREF[0]:
+                        notes.append(servo_note(name, plan, model, failure["time"]))
+    return "\n".join(lines + [""] + notes) + "\n"
+
+
+def servo_note(name, plan, model, failed: float) -> str:
+    """The default servo's gains where the feedback failed, against the plan's arm torques before."""
+    from ocp.engines import servo_gains
+
+    dt = plan.t[1] - plan.t[0]
+    j = min(int(failed / dt), len(plan.u) - 1)
+    before = plan.u[max(j - int(0.5 / dt), 0): j + 1]
+    kp, _ = servo_gains(model, plan.q[j])
+    return (f"- {name}, feedback at 2 Hz: K_p = {', '.join(f'{k:.0f}' for k in kp)} N m/rad (ankle to elbow) at the "
+            f"plan's posture at {failed:.2f} s, where it fails; over the 0.5 s before, the plan's shoulder torque "
+            f"runs from {before[0, -2]:.0f} to {before[-1, -2]:.0f} N m and its elbow's from {before[0, -1]:.0f} to "
+            f"{before[-1, -1]:.0f} N m.")
 
 
 def main() -> None:
@@ -165,8 +248,16 @@ def main() -> None:
                         help="a folder to keep the plans in and take them from on the next run")
     parser.add_argument("--timesteps", nargs="+", type=float, default=None,
                         help="instead of the controllers' table: feedback on each plan at each of these MuJoCo steps (s)")
+    parser.add_argument("--servo-study", action="store_true",
+                        help="instead of the controllers' table: feedback with stiffer arms, softer points and a "
+                             "shorter-range contact law")
     args = parser.parse_args()
     model = robot.humanoid("pinocchio")
+    if args.servo_study:
+        text = servo_table(args, model)
+        print(text)
+        print(f"wrote {write_section('execution-servo', text)}")
+        return
     if args.timesteps:
         text = timestep_table(args, model)
         print(text)

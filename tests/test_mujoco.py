@@ -13,9 +13,10 @@ import robot
 from ocp import mpc
 from ocp.cli import main
 from ocp.cli.common import BAD_INPUT
-from ocp.engines import ENGINES, plant
+from ocp.engines import ENGINES, FREQUENCY, check_servo, plant, servo_gains
 from ocp.engines.execute import Hold, PlanFeedback, execute
-from ocp.engines.mujoco import FOOT_JOINTS, FOOT_MASS, MujocoPlant, mjcf
+from ocp.engines.mujoco import FOOT_JOINTS, FOOT_MASS, SOLREF, TOUCH, TOUCH_LOAD, MujocoPlant, mjcf, touch_height
+from robot.contact import ContactModel
 from ocp.humanoid.tasks import FootConstraint, foot_of, humanoid_task
 from ocp.problem import Problem
 from ocp.result import Result
@@ -91,6 +92,52 @@ def test_a_static_posture_bears_on_mujoco_s_floor_as_on_the_contact_law(name):
     assert held[:, 1].sum() == pytest.approx(weight + 9.81 * FOOT_MASS, rel=0.01)
 
 
+def test_points_touch_where_the_task_s_law_carries_the_thesis_s_resting_load(supine):
+    """Under the thesis's law the points touch TOUCH above the ankle's level; under a law of
+    shorter range where that law carries the same 288 N: below the ankle's level, the foot raised
+    so that its sole still rests on the floor."""
+    assert touch_height(supine.contact) == pytest.approx(TOUCH, abs=1e-15)
+    short = ContactModel(F0=100.0)
+    height = touch_height(short)
+    assert height < 0 and float(short.normal_force(height)) == pytest.approx(TOUCH_LOAD)
+    model = robot.humanoid("pinocchio")
+    sim = MujocoPlant(model, dataclasses.replace(supine, contact=short))
+    assert sim.touch == pytest.approx(height) and sim.mj.body("foot").pos[1] == pytest.approx(-height)
+    assert sim.mj.geom("toe").size[0] == pytest.approx(0.02 - height)
+
+
+def test_the_points_contacts_take_their_own_time_constant_and_the_sole_keeps_its_own(supine):
+    model = robot.humanoid("pinocchio")
+    sim = MujocoPlant(model, supine, contact_timeconst=0.02)
+    for name in ("hip", "hand", "knee"):
+        geom = sim.mj.geom(f"{name}_contact")
+        assert tuple(geom.solref) == pytest.approx((0.02, SOLREF[1])) and geom.priority[0] > 0  # not mixed with the floor's
+    for name in ("toe", "heel", "floor"):
+        assert tuple(sim.mj.geom(name).solref) == pytest.approx(SOLREF)
+    q = np.array(supine.start)
+    run = sim.run(q, np.zeros(model.nq), Hold(model, supine, q), 0.002, 0.02)
+    assert run.validation["engine"]["contact_timeconst"] == 0.02
+    for bad in (0.0001, float("nan"), "soft"):  # two steps of 0.1 ms at least
+        with pytest.raises(ValueError, match=r"contact_timeconst must be a number of seconds of at least two steps"):
+            MujocoPlant(model, supine, contact_timeconst=bad)
+
+
+def test_a_servo_takes_one_frequency_per_joint(supine):
+    model = robot.humanoid("pinocchio")
+    q = np.array(supine.start)
+    per_joint = FREQUENCY * np.array([1.0, 1.0, 1.0, 4.0, 6.0])
+    kp, kd = servo_gains(model, q, per_joint)
+    kp1, kd1 = servo_gains(model, q, FREQUENCY)
+    np.testing.assert_allclose(kp, kp1 * per_joint ** 2 / FREQUENCY ** 2)
+    np.testing.assert_allclose(kd, kd1 * per_joint / FREQUENCY)
+    assert kp[4] == pytest.approx(36 * kp1[4]) and kp[0] == pytest.approx(kp1[0])
+    assert Hold(model, supine, q, frequency=per_joint).kp == pytest.approx(kp)
+    with pytest.raises(ValueError, match="servo frequency has 2 values, the model 5 joints"):
+        check_servo([1.0, 2.0], 1.0, model.nq)
+    with pytest.raises(ValueError, match="servo frequency must be a positive number per joint, got -1.0"):
+        check_servo([1.0, 1.0, -1.0, 1.0, 1.0], 1.0, model.nq)
+
+
 @pytest.fixture(scope="module")
 def plan(raise_arms):
     """The raise-arms task planned with the centre of pressure 2 cm inside the sole."""
@@ -138,11 +185,15 @@ def test_the_rti_closed_loop_tracks_the_plan_on_mujoco_measuring_its_joints(plan
 @pytest.mark.solve
 def test_getup_execute_writes_both_runs_and_the_figures(plan, tmp_path, capsys):
     plan.save(tmp_path / "plan")
-    assert main(["execute", str(tmp_path / "plan"), "--out", str(tmp_path / "out"), "--settle", "0.2"]) == 0
+    assert main(["execute", str(tmp_path / "plan"), "--out", str(tmp_path / "out"), "--settle", "0.2",
+                 "--servo-hz", "2,2,2,8,8", "--contact-timeconst", "0.02"]) == 0
     out = tmp_path / "out"
     for name in ("open_loop", "feedback", "tracking.png", "foot.png", "contact_forces.png", "animation.html"):
         assert (out / name).exists(), name
-    assert Result.load(out / "feedback").validation["execution"]["controller"] == "feedback"
+    feedback = Result.load(out / "feedback")
+    assert feedback.validation["execution"]["controller"] == "feedback"
+    assert feedback.validation["execution"]["servo_hz"] == pytest.approx([2, 2, 2, 8, 8])
+    assert feedback.validation["engine"]["contact_timeconst"] == 0.02
     assert "feedback: reaches the goal" in capsys.readouterr().out
 
 
@@ -156,6 +207,14 @@ def test_bad_engines_and_plans_are_named(tmp_path, capsys, supine):
         FootConstraint(margin=float("nan"))
     assert main(["execute", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == BAD_INPUT
     assert "not a saved Result" in capsys.readouterr().err
+    from ocp.cli.execute import servo_frequency
+    assert servo_frequency(None, 5) == FREQUENCY
+    assert servo_frequency("3", 5) == pytest.approx(2 * np.pi * 3)
+    for text, message in (("2,2", "takes one frequency or 5, one per joint, got 2"),
+                          ("2,x,2,2,2", "takes numbers separated by commas"),
+                          ("2,2,0,2,2", "must be positive numbers of Hz")):
+        with pytest.raises(ValueError, match=f"--servo-hz {message}"):
+            servo_frequency(text, 5)
     assert main(["mpc", "robot/examples/acrobot.toml", "--foot-margin", "0.02", "--out", str(tmp_path / "o")]) == BAD_INPUT
     assert "has no feet" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()

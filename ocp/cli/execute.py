@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from ocp.cli.common import DID_NOT_CONVERGE, _folder, _writing
@@ -12,7 +13,7 @@ EXECUTE_OUTPUTS = frozenset({"open_loop", "feedback", "tracking.png", "foot.png"
 
 
 def add_parser(sub) -> None:
-    from ocp.engines import ENGINES
+    from ocp.engines import ENGINES, FREQUENCY
     from ocp.engines.execute import CONTROLLERS
     from ocp.mpc.replan import SETTLE
 
@@ -27,6 +28,12 @@ def add_parser(sub) -> None:
     parser.add_argument("--push", default=None, metavar="LINK,FX,FY,T0,DT",
                         help="a force (FX, FY in N) at a link's centre of mass from T0 for DT seconds")
     parser.add_argument("--settle", type=float, default=SETTLE, help=f"s to go on after the plan's end (default {SETTLE:g})")
+    parser.add_argument("--servo-hz", default=None, metavar="HZ[,HZ...]",
+                        help=f"the feedback's servo frequency, one for every joint or one per joint, ankle first "
+                             f"(default {FREQUENCY / (2 * math.pi):g})")
+    parser.add_argument("--contact-timeconst", type=float, default=None, metavar="S",
+                        help="MuJoCo: the time constant of every point's contact but the sole's, larger is softer "
+                             "(default: the sole's)")
     parser.add_argument("--out", type=_folder, required=True,
                         help="output folder: open_loop/, feedback/ (saved Results), figures, animation.html; they are "
                              "replaced together once everything is written, your own files in it are kept")
@@ -34,9 +41,25 @@ def add_parser(sub) -> None:
     parser.set_defaults(run=run, output_of=lambda args: args.out)
 
 
-def run(args: argparse.Namespace) -> int:
-    import math
+def servo_frequency(text: str | None, nq: int):
+    """``--servo-hz``'s value in rad/s: the default servo's for None, one number or ``nq`` of them."""
+    from ocp.engines import FREQUENCY, check_servo
 
+    if text is None:
+        return FREQUENCY
+    try:
+        hz = [float(value) for value in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--servo-hz takes numbers separated by commas, got {text!r}") from None
+    if len(hz) not in (1, nq):
+        raise ValueError(f"--servo-hz takes one frequency or {nq}, one per joint, got {len(hz)}")
+    try:
+        return check_servo(2 * math.pi * hz[0] if len(hz) == 1 else [2 * math.pi * f for f in hz], 1.0, nq)
+    except ValueError:
+        raise ValueError(f"--servo-hz must be positive numbers of Hz, got {text!r}") from None
+
+
+def run(args: argparse.Namespace) -> int:
     from ocp import catalog
     from ocp.engines.execute import CONTROLLERS, execute
     from ocp.fidelity.simulate import link_index, parse_push
@@ -56,12 +79,17 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--push {push.link}: {err}") from None
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise ValueError(f"--settle must be a non-negative number of seconds, got {args.settle}")
+    frequency = servo_frequency(args.servo_hz, model.nq)
+    if args.contact_timeconst is not None and args.engine != "mujoco":
+        raise ValueError("--contact-timeconst is MuJoCo's: the simulator's contacts are the plan's law")
+    options = {} if args.contact_timeconst is None else {"contact_timeconst": args.contact_timeconst}
     controllers = CONTROLLERS if args.controller == "both" else (args.controller,)
     with staged(args.out, replaces=EXECUTE_OUTPUTS) as stage:  # checked and locked before any work
         runs = {}
         for controller in controllers:
             runs[controller] = execute(plan, model, engine=args.engine, controller=controller, push=push,
-                                       settle=args.settle, log=lambda line: print(line, flush=True))
+                                       settle=args.settle, log=lambda line: print(line, flush=True),
+                                       frequency=frequency, **options)
             catalog.remember(runs[controller], plan.options.get(catalog.TASK_FILE) or plan.task)
             print(f"{controller}: {summary(runs[controller])}", flush=True)
         with _writing(stage):

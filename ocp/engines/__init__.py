@@ -27,18 +27,29 @@ FREQUENCY = 2 * math.pi * 2.0  # rad/s: a servo's natural frequency ...
 DAMPING_RATIO = 1.0  # ... critically damped
 
 
-def servo_gains(model, q, frequency: float = FREQUENCY, damping_ratio: float = DAMPING_RATIO):
+def servo_gains(model, q, frequency=FREQUENCY, damping_ratio: float = DAMPING_RATIO):
     """(kp, kd) per joint, w^2 M_jj and 2 zeta w M_jj from the mass matrix's diagonal at ``q``: each
-    joint's error alone decays like a critically damped oscillator of ``frequency`` (w, rad/s) and
-    ``damping_ratio`` (zeta), whatever the posture's inertia."""
+    joint's error alone decays like a critically damped oscillator of ``frequency`` (w, rad/s: one
+    for every joint, or one per joint) and ``damping_ratio`` (zeta), whatever the posture's inertia."""
     inertia = np.diag(np.array(model.mass_matrix(q)))
+    frequency = np.asarray(frequency, dtype=float)
     return frequency * frequency * inertia, 2 * damping_ratio * frequency * inertia
 
 
-def check_servo(frequency, damping_ratio) -> None:
-    for name, value in (("frequency", frequency), ("damping_ratio", damping_ratio)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-            raise ValueError(f"servo {name} must be a positive number, got {value!r}")
+def check_servo(frequency, damping_ratio, nq: int | None = None):
+    """The servo's ``frequency`` (rad/s: a positive number, or ``nq`` of them, one per joint) as
+    given, or a ValueError naming what is wrong; ``damping_ratio`` a positive number."""
+    per_joint = isinstance(frequency, (list, tuple, np.ndarray))
+    for name, values in (("frequency", list(frequency) if per_joint else [frequency]),
+                         ("damping_ratio", [damping_ratio])):
+        for value in values:
+            if (isinstance(value, bool) or not isinstance(value, (int, float, np.floating))
+                    or not math.isfinite(value) or value <= 0):
+                raise ValueError(f"servo {name} must be a positive number{' per joint' if per_joint else ''}, "
+                                 f"got {value!r}")
+    if per_joint and nq is not None and len(frequency) != nq:
+        raise ValueError(f"servo frequency has {len(frequency)} values, the model {nq} joints")
+    return np.array(frequency, dtype=float) if per_joint else float(frequency)
 
 
 class SimulatorPlant:
@@ -63,7 +74,8 @@ class SimulatorPlant:
 def plant(engine: str, model, task, plan=None, push=None, inactive: str = "minimal", **options):
     """The plant ``engine`` (one of :data:`ENGINES`) of ``model`` for ``task``; ``plan`` is what it
     executes (MuJoCo measures a fall against it), ``options`` the plant's own (the simulator's
-    sample and tol, MuJoCo's sample and timestep: another is its constructor's TypeError)."""
+    sample and tol, MuJoCo's sample, timestep and contact_timeconst: another is its constructor's
+    TypeError)."""
     if engine == "simulator":
         return SimulatorPlant(model, task, push=push, inactive=inactive, **options)
     if engine == "mujoco":

@@ -30,10 +30,10 @@ class PlanFeedback:
     torques (gravity less the contact law's forces there: the last interval's torques decelerate,
     and would leave an offset of their difference / kp)."""
 
-    def __init__(self, plan, model, frequency: float = FREQUENCY, damping_ratio: float = DAMPING_RATIO):
-        check_servo(frequency, damping_ratio)
+    def __init__(self, plan, model, frequency=FREQUENCY, damping_ratio: float = DAMPING_RATIO):
+        self.frequency = check_servo(frequency, damping_ratio, model.nq)  # rad/s, or one per joint
         self.plan, self.model = plan, model
-        self.frequency, self.damping_ratio = float(frequency), float(damping_ratio)
+        self.damping_ratio = float(damping_ratio)
         self.open_loop = OpenLoop(plan)
         self.hold = static_torques(model, plan.definition, plan.q[-1])
 
@@ -52,8 +52,8 @@ class PlanFeedback:
 class Hold:
     """A posture ``q`` held still: its static torques (:func:`static_torques`) and a servo on it."""
 
-    def __init__(self, model, task, q, frequency: float = FREQUENCY, damping_ratio: float = DAMPING_RATIO):
-        check_servo(frequency, damping_ratio)
+    def __init__(self, model, task, q, frequency=FREQUENCY, damping_ratio: float = DAMPING_RATIO):
+        frequency = check_servo(frequency, damping_ratio, model.nq)
         self.q = np.asarray(q, dtype=float)
         self.u = static_torques(model, task, self.q)
         self.kp, self.kd = servo_gains(model, self.q, frequency, damping_ratio)
@@ -72,10 +72,12 @@ def static_torques(model, task, q) -> np.ndarray:
 
 
 def execute(plan, model, engine: str = "mujoco", controller: str = "feedback", push=None, settle: float = SETTLE,
-            log=None, **options):
+            log=None, frequency=FREQUENCY, **options):
     """``plan`` (a successful Result) run on the plant ``engine`` by ``controller`` (one of
     :data:`CONTROLLERS`) under ``push``, over its T plus ``settle`` s: the executed Result.
-    ``options`` are the plant's own (:func:`ocp.engines.plant`: MuJoCo's sample and timestep)."""
+    ``frequency`` is the feedback's servo's (rad/s, or one per joint: :func:`ocp.engines.servo_gains`);
+    ``options`` are the plant's own (:func:`ocp.engines.plant`: MuJoCo's sample, timestep and
+    contact_timeconst)."""
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {controller!r}")
     if not plan.success:
@@ -86,14 +88,16 @@ def execute(plan, model, engine: str = "mujoco", controller: str = "feedback", p
     plant = engines.plant(engine, model, task, plan=plan, push=push, inactive=plan.options.get("inactive", "minimal"),
                           **options)
     if controller == "open_loop":
-        law, period = OpenLoop(plan), plan.t[-1] / (len(plan.t) - 1)
+        law, period, servo = OpenLoop(plan), plan.t[-1] / (len(plan.t) - 1), {}
     else:
-        law, period = PlanFeedback(plan, model), FEEDBACK_PERIOD
+        law, period = PlanFeedback(plan, model, frequency), FEEDBACK_PERIOD
+        servo = {"servo_hz": (np.broadcast_to(law.frequency, (model.nq,)) / (2 * math.pi)).tolist()}
     if log:
         log(f"{engine}: {task.name}, {controller.replace('_', ' ')}, "
             f"{'no push' if push is None else push.describe()}")
     result = plant.run(plan.q[0], plan.v[0], law, period, float(plan.t[-1]) + settle, log=log,
-                       extra=lambda: {"execution": {"engine": engine, "controller": controller, "period": period}})
+                       extra=lambda: {"execution": {"engine": engine, "controller": controller, "period": period,
+                                                      **servo}})
     return result
 
 

@@ -14,8 +14,9 @@ What the MJCF adds to the URDF's links (same masses, inertias and joints):
   :data:`FOOT_MASS`. Without a foot constraint the base stays welded to the ground, as in the plan.
 - **Contact spheres** of radius :data:`RADIUS` at every other point of the model (knee, hip,
   shoulder, elbow, hand), and the floor :data:`RADIUS` below y = 0; the sole's spheres are
-  :data:`TOUCH` smaller, so that the foot stands flat with its ankle :data:`TOUCH` below the
-  level where the points touch. Spheres touch only the floor, never each other.
+  :func:`touch_height` smaller (:data:`TOUCH` under the thesis's law), so that the foot stands
+  flat with its ankle that much below the level where the points touch. Spheres touch only the
+  floor, never each other.
 - **Motors** on the joints with the task's torque bounds (on the motor's whole force: a servo's
   PD too, see :meth:`MujocoPlant.run`), **gravity** along the model's, a
   :data:`TIMESTEP` of 0.1 ms with the implicit-in-velocity integrator.
@@ -30,8 +31,10 @@ constant, critically damped, also on the joints' stops) settles a static load wi
 of penetration, where the law carries its F0 = 400 N at zero gap and holds a point 0.9 cm above
 the ground at 200 N and 1.3 cm below it at 800 N (25 kN/m at y = 0, kappa / 2). So that a point
 resting on MuJoCo's floor is about as loaded as the law would have it, MuJoCo's points touch the
-floor :data:`TOUCH` above the ankle's level, where the law carries 288 N. How a static posture's
-forces differ between the two is measured by ``benchmarks/execution.py`` (README, "MuJoCo").
+floor :data:`TOUCH` above the ankle's level, where the law carries 288 N (under another law, where
+it carries as much). The points' contacts but the sole's may be given a longer time constant,
+a softer hand or knee (``contact_timeconst``). How a static posture's forces differ between the
+two is measured by ``benchmarks/execution.py`` (README, "MuJoCo").
 """
 
 from __future__ import annotations
@@ -49,9 +52,11 @@ import numpy as np
 from robot.foot import MARGINS, margins
 
 RADIUS = 0.02  # m: every contact sphere's radius, and how far below y = 0 the floor lies
-#: m: how high above the ankle, in the plan's coordinates, MuJoCo's points touch the floor: the
-#: height where the plan's contact law carries 288 N (its supports carry 200 to 400 N at rest), so
-#: that a point resting on MuJoCo's floor reads as about as loaded to a re-plan as it was planned.
+#: m: how high above the ankle, in the plan's coordinates, MuJoCo's points touch the floor under
+#: the thesis's contact law: where it carries :data:`TOUCH_LOAD` (its supports carry 200 to 400 N
+#: at rest), so that a point resting on MuJoCo's floor reads as about as loaded to a re-plan as it
+#: was planned. Under another law the points touch where that law carries the same load
+#: (:func:`touch_height`).
 TOUCH = 0.005
 #: m: how far inside the sole's ends a plan for this foot keeps its centre of pressure
 #: (``FootConstraint.margin``; the default of ``getup mpc --engine mujoco``): the plans ride the edge.
@@ -65,6 +70,22 @@ TIMESTEP = 0.0001
 SOLREF = (0.005, 1.0)  # s, -: MuJoCo's contact time constant and damping ratio
 IMPRATIO = 10.0  # MuJoCo's friction against normal impedance: stiffer friction, less creep
 FOOT_JOINTS = ("foot_x", "foot_y", "foot_tilt")
+
+
+def _thesis_load() -> float:
+    from robot.contact import ContactModel
+
+    return float(ContactModel().normal_force(TOUCH))
+
+
+TOUCH_LOAD = _thesis_load()  # N: 288 N, what the thesis's law carries TOUCH above the ground
+
+
+def touch_height(contact) -> float:
+    """m: the height where ``contact`` (a robot.contact.ContactModel) carries :data:`TOUCH_LOAD`,
+    the inverse of its F_n(y) = F0 / log 2 * log(1 + 2^(-kappa y / F0)): TOUCH for the thesis's law."""
+    F0, kappa = float(contact.F0), float(contact.kappa)
+    return -F0 / kappa * math.log2(math.expm1(TOUCH_LOAD * math.log(2.0) / F0))
 
 
 def _inertia_as_mujoco_needs(urdf: str) -> str:
@@ -97,10 +118,12 @@ def _vec(values) -> str:
     return " ".join(f"{float(v):.12g}" for v in values)
 
 
-def mjcf(model, task, foot=None, timestep: float = TIMESTEP) -> str:
+def mjcf(model, task, foot=None, timestep: float = TIMESTEP, contact_timeconst: float = SOLREF[0]) -> str:
     """The MuJoCo model (MJCF text) of ``model`` (a robot.Model, through its URDF) for ``task``
-    (its contact law's mu, its torque bounds): with a foot free in the plane if ``foot`` (a
-    :class:`robot.foot.Foot`) is given, else the base welded as in the plan; ``timestep`` in s."""
+    (its contact law's mu and :func:`touch_height`, its torque bounds): with a foot free in the
+    plane if ``foot`` (a :class:`robot.foot.Foot`) is given, else the base welded as in the plan;
+    ``timestep`` in s; ``contact_timeconst`` (s) the time constant of every point's contact but
+    the sole's (which keeps :data:`SOLREF`'s): a larger one is a softer hand, knee or hip."""
     from ocp.formulation import input_bounds
 
     root = _urdf_to_mjcf(model.urdf)
@@ -108,7 +131,7 @@ def mjcf(model, task, foot=None, timestep: float = TIMESTEP) -> str:
     gravity[:2] = np.asarray(model.gravity_vector, dtype=float).ravel()[:2]
     ET.SubElement(root, "option", timestep=f"{timestep:.12g}", gravity=_vec(gravity), integrator="implicitfast",
                   cone="elliptic", impratio=f"{IMPRATIO:g}")
-    mu = float(task.contact.mu)
+    mu, touch = float(task.contact.mu), touch_height(task.contact)
     contact = {"condim": "3", "friction": f"{mu:g} 0.005 0.0001", "solref": _vec(SOLREF)}
     world = root.find("worldbody")
     ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 1", pos=_vec([0, -RADIUS, 0]),
@@ -118,7 +141,7 @@ def mjcf(model, task, foot=None, timestep: float = TIMESTEP) -> str:
     parent = next(p for p in root.iter("body") if base in list(p)) if base not in list(world) else world
     if foot is not None:  # the first link hangs from a foot that nothing but contact holds
         parent.remove(base)
-        body = ET.SubElement(parent, "body", name="foot", pos=_vec([0, -TOUCH, 0]))
+        body = ET.SubElement(parent, "body", name="foot", pos=_vec([0, -touch, 0]))
         length = foot.a01 + foot.a02
         centre = (foot.a02 - foot.a01) / 2
         izz = FOOT_MASS * (length ** 2 + FOOT_THICKNESS ** 2) / 12
@@ -127,15 +150,17 @@ def mjcf(model, task, foot=None, timestep: float = TIMESTEP) -> str:
         for name, kind, axis in zip(FOOT_JOINTS, ("slide", "slide", "hinge"), ([1, 0, 0], [0, 1, 0], [0, 0, 1])):
             ET.SubElement(body, "joint", name=name, type=kind, axis=_vec(axis), limited="false", damping="0")
         for name, x in (("toe", -foot.a01), ("heel", foot.a02)):
-            ET.SubElement(body, "geom", name=name, type="sphere", size=f"{RADIUS - TOUCH:g}", pos=_vec([x, 0, 0]),
+            ET.SubElement(body, "geom", name=name, type="sphere", size=f"{RADIUS - touch:.12g}", pos=_vec([x, 0, 0]),
                           contype="1", conaffinity="0", mass="0", **contact)
         body.append(base)
     bodies = {b.get("name"): b for b in root.iter("body")}
     base_points = _base_points(model)
     for name in model.point_names:
         if name in bodies and name not in base_points:
+            # priority: the point's own solref, not its mix with the floor's
             ET.SubElement(bodies[name], "geom", name=f"{name}_contact", type="sphere", size=f"{RADIUS:g}",
-                          contype="1", conaffinity="0", mass="0", **contact)
+                          contype="1", conaffinity="0", mass="0", priority="1",
+                          **{**contact, "solref": _vec([contact_timeconst, SOLREF[1]])})
     u_lower, u_upper = input_bounds(model, task)["u"]
     actuators = ET.SubElement(root, "actuator")
     for j, name in enumerate(joint_names(model)):  # force = ctrl - kp q - kd qdot: a motor, or a servo (run)
@@ -189,11 +214,14 @@ class MujocoPlant:
     :meth:`run` closes the loop with a controller ``u = controller(t, q, v)`` called every
     ``period`` s with MuJoCo's joint angles and rates (the foot's pose is the plant's, not the
     controller's), and returns the executed motion as a :class:`ocp.result.Result`.
+    ``timestep`` is MuJoCo's step (s), ``sample`` the output step, ``contact_timeconst`` the time
+    constant of every point's contact but the sole's (s: :func:`mjcf`).
     """
 
     name = "mujoco"
 
-    def __init__(self, model, task, plan=None, push=None, sample: float = SAMPLE, timestep: float = TIMESTEP):
+    def __init__(self, model, task, plan=None, push=None, sample: float = SAMPLE, timestep: float = TIMESTEP,
+                 contact_timeconst: float = SOLREF[0]):
         import mujoco
 
         from ocp.fidelity.simulate import link_index
@@ -205,10 +233,15 @@ class MujocoPlant:
             raise ValueError(f"timestep must be a number of seconds in (0, {SOLREF[0] / 2:g}], got {timestep!r}")
         if not sample >= timestep:
             raise ValueError(f"sample must be at least MuJoCo's step of {timestep:g} s, got {sample}")
+        if not (isinstance(contact_timeconst, (int, float)) and math.isfinite(contact_timeconst)
+                and contact_timeconst >= 2 * timestep):
+            raise ValueError(f"contact_timeconst must be a number of seconds of at least two steps "
+                             f"({2 * timestep:g} s), got {contact_timeconst!r}")
         self.model, self.task, self.plan, self.push = model, task, plan, push
-        self.timestep = float(timestep)
+        self.timestep, self.contact_timeconst = float(timestep), float(contact_timeconst)
         self.foot = foot_of(task)
-        self.xml = mjcf(model, task, self.foot, self.timestep)
+        self.touch = touch_height(task.contact) if self.foot else 0.0  # m: where MuJoCo's points touch, plan's y
+        self.xml = mjcf(model, task, self.foot, self.timestep, self.contact_timeconst)
         self.mj = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.mj)
         self.every = max(1, int(round(sample / self.timestep)))
@@ -338,7 +371,7 @@ class MujocoPlant:
             record["t"].append(t)
             record["q"].append(q)
             record["v"].append(v)
-            record["points"].append(self.data.xpos[self.points][:, :2].T + [[0.0], [TOUCH if self.foot else 0.0]])
+            record["points"].append(self.data.xpos[self.points][:, :2].T + [[0.0], [self.touch]])
             record["foot"].append(self.foot_pose())
 
         sample(0.0)
@@ -423,7 +456,7 @@ class MujocoPlant:
             },
             "engine": {
                 "name": "mujoco", "version": mujoco.__version__, "timestep": self.timestep, "solref": list(SOLREF),
-                "impratio": IMPRATIO, "touch": TOUCH,
+                "contact_timeconst": self.contact_timeconst, "impratio": IMPRATIO, "touch": self.touch,
                 "radius": RADIUS, "foot_mass": FOOT_MASS if self.foot else None,
                 "worst_tilt": float(tilt.max()), "worst_slip": float(slip.max()),
                 "worst_lift": float(np.abs(lift).max()), "final_tilt": float(tilt[-1]),

@@ -23,6 +23,13 @@ Four tables (Pinocchio backend, PS+D, augmented, minimal):
 
     python benchmarks/speed.py [--repeats 3] [--naive-repeats 1] [--sizes 100 200 400 700 1000 2000]
     python benchmarks/speed.py --one TASK --impl ours|naive [--N N] [--start plain|auto|coarse]   # JSON
+    python benchmarks/speed.py --workspace [--repeats 3] [--sizes 100 200 400 700 1000 1500 2000]
+
+With --workspace, instead: MUMPS's workspace, Ipopt's default (``mumps_mem_percent`` 1000: eleven
+times the factor's estimate) against ours (20, MUMPS's own default, ``ocp.problem.IPOPT_DEFAULTS``),
+side by side and interleaved: ms per iteration of supine_to_standing's dynamic phase from the
+straight line at each N (20 iterations, per 100 intervals), and each task's default path at N = 100
+(section "speed-workspace").
 """
 
 from __future__ import annotations
@@ -56,7 +63,7 @@ def naive(nlp):
     f, g = fg(x, p)
     solvers = {}
 
-    def solver(options, name):
+    def solver(options, name, keep=True):  # keep: the block NLP's own cache flag; this one keeps every solver
         key = repr(sorted(options["ipopt"].items()))
         if key not in solvers:
             solvers[key] = ca.nlpsol(name, "ipopt", {"x": x, "p": p, "f": f, "g": g}, options)
@@ -217,7 +224,8 @@ def main() -> int:
         f"{command} on {date.today()}; {machine()}. Pinocchio backend, PS+D, augmented, minimal.",
         "Ours: compiled per-piece derivatives from the warm cache. Naive: the same NLP inlined into one SX graph "
         "and given to `nlpsol(\"ipopt\")` with casadi's automatic derivatives (no generated code, no block "
-        "structure). Whole process: a fresh interpreter that imports, builds and solves.",
+        "structure). Whole process: a fresh interpreter that imports, builds and solves. Naive Ipopt is its first "
+        "solve, which includes casadi building the naive NLP's derivatives (in the next table's \"other\").",
         "",
         f"| task | iterations | Ipopt (s, median of {args.repeats}) | whole process (s) | naive iterations | "
         f"naive Ipopt (s) | naive whole process (s) | whole process, naive / ours | 50x needs (s) | under 1 s |",
@@ -261,7 +269,82 @@ def main() -> int:
     return 0
 
 
+WORKSPACES = (1000, 20)  # mumps_mem_percent: Ipopt's default, then ours (ocp.problem.IPOPT_DEFAULTS)
+WORKSPACE_ITERATIONS = 20
+
+
+def workspace(argv) -> int:
+    """Ipopt's default MUMPS workspace against ours, interleaved, medians of --repeats."""
+    import robot
+    from ocp import strategies
+    from ocp.humanoid import TASK_NAMES, humanoid_task
+    from ocp.problem import IPOPT_DEFAULTS, Problem
+    from sections import machine, write_section
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--workspace", action="store_true")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[100, 200, 400, 700, 1000, 1500, 2000])
+    args = parser.parse_args(argv)
+    assert IPOPT_DEFAULTS["mumps_mem_percent"] == WORKSPACES[-1], "ours is the package's default"
+    model = robot.humanoid("pinocchio")
+    growth, first = [], {}
+    for N in args.sizes:
+        task = humanoid_task("supine_to_standing").with_options(N=N)
+        problems = {w: Problem(task, model, ipopt={"max_iter": WORKSPACE_ITERATIONS, "mumps_mem_percent": w})
+                    for w in WORKSPACES}
+        times = {w: [] for w in WORKSPACES}
+        for _ in range(args.repeats):
+            for w, problem in problems.items():
+                phase = problem.solve(pseudo_static=False).phases[0]
+                times[w].append(1000 * phase.wall_time / phase.iterations)
+        ms = {w: statistics.median(t) for w, t in times.items()}
+        per = {w: 100 * ms[w] / N for w in WORKSPACES}
+        first = first or per
+        growth.append(f"| {N} | " + " | ".join(f"{ms[w]:.1f} | {per[w]:.1f} | {per[w] / first[w]:.2f}" for w in WORKSPACES)
+                      + f" | {100 * (1 - ms[WORKSPACES[-1]] / ms[WORKSPACES[0]]):.0f} |")
+        print(growth[-1], flush=True)
+    tasks = []
+    for name in TASK_NAMES:
+        runs = {w: [] for w in WORKSPACES}
+        for _ in range(args.repeats):
+            for w in WORKSPACES:
+                runs[w].append(strategies.solve(name, model=model, fidelity=False, ipopt={"mumps_mem_percent": w}))
+        its = {w: " + ".join(str(ph.iterations) for ph in runs[w][0].phases) for w in WORKSPACES}
+        wall = {w: statistics.median(sum(ph.wall_time for ph in r.phases) for r in runs[w]) for w in WORKSPACES}
+        tasks.append(f"| {name} | " + " | ".join(f"{its[w]} | {wall[w]:.2f} | {runs[w][0].total_cost:.2f}"
+                                               for w in WORKSPACES) + " |")
+        print(tasks[-1], flush=True)
+    old, new = WORKSPACES
+    text = "\n".join([
+        "## MUMPS's workspace: Ipopt's default against ours",
+        "",
+        f"`python benchmarks/speed.py --workspace --repeats {args.repeats} --sizes {' '.join(map(str, args.sizes))}` "
+        f"on {date.today()}; {machine()}. Ipopt allocates MUMPS a workspace `mumps_mem_percent` % larger than "
+        f"MUMPS's estimate at every numerical factorisation: {old} by default (eleven times the estimate), {new} here "
+        "(MUMPS's own default; Ipopt enlarges it and factorises again if MUMPS runs short). Both interleaved in one "
+        f"process, medians of {args.repeats}. supine → standing's dynamic phase from the straight line, "
+        f"{WORKSPACE_ITERATIONS} iterations, Pinocchio, augmented, minimal, midpoint "
+        f"rule; per 100 intervals: ms per iteration × 100 / N, and its ratio to N = {args.sizes[0]}'s (linear in N: 1).",
+        "",
+        "| N | " + " | ".join(f"ms/it ({w} %) | per 100 intervals | ratio" for w in WORKSPACES) + " | saved (%) |",
+        "|---:|" + "---:|" * (3 * len(WORKSPACES) + 1),
+        *growth,
+        "",
+        "Each task's default path at N = 100 (PS+D; iterations of both phases, Ipopt's time, the cost):",
+        "",
+        "| task | " + " | ".join(f"iterations ({w} %) | Ipopt (s) | cost" for w in WORKSPACES) + " |",
+        "| --- |" + " --- |" * (3 * len(WORKSPACES)),
+        *tasks,
+    ])
+    print(text)
+    print(f"wrote {write_section('speed-workspace', text)}")
+    return 0
+
+
 if __name__ == "__main__":
+    if "--workspace" in sys.argv:
+        sys.exit(workspace(sys.argv[1:]))
     if "--one" in sys.argv:
         parser = argparse.ArgumentParser()
         parser.add_argument("--one", required=True)

@@ -43,6 +43,10 @@ IPOPT_DEFAULTS = {
     "mu_strategy": "monotone",  # measured: fewer and cheaper iterations than "adaptive" here
     # The fixed ends' bound multipliers cost casadi a second gradient per iteration; nothing needs them.
     "fixed_variable_treatment": "make_parameter_nodual",
+    # MUMPS's own default workspace, 20 % above its estimate: Ipopt's 1000 % (allocated at every
+    # factorisation) costs 15 to 17 % of an iteration from N = 400 up (benchmarks/speed.py --workspace);
+    # Ipopt enlarges it and factorises again if MUMPS runs short.
+    "mumps_mem_percent": 20,
 }
 LINEAR_SOLVERS = ("mumps", "spral")  # what the casadi wheel's Ipopt has
 #: The NLP solvers: Ipopt (MUMPS on the whole KKT matrix) and FATROP (a Riccati recursion over the

@@ -44,7 +44,7 @@ IPOPT_DEFAULTS = {
     # The fixed ends' bound multipliers cost casadi a second gradient per iteration; nothing needs them.
     "fixed_variable_treatment": "make_parameter_nodual",
     # MUMPS's own default workspace, 20 % above its estimate: Ipopt's 1000 % (allocated at every
-    # factorisation) costs 15 to 17 % of an iteration from N = 400 up (benchmarks/speed.py --workspace);
+    # factorisation) costs 13 to 15 % of an iteration from N = 400 up (benchmarks/speed.py --workspace);
     # Ipopt enlarges it and factorises again if MUMPS runs short.
     "mumps_mem_percent": 20,
 }

@@ -16,10 +16,10 @@ from ocp.cli.common import BAD_INPUT
 from ocp.engines import ENGINES, FREQUENCY, check_servo, plant, servo_gains
 from ocp.engines.execute import Hold, PlanFeedback, execute
 from ocp.engines.mujoco import FOOT_JOINTS, FOOT_MASS, SOLREF, TOUCH, TOUCH_LOAD, MujocoPlant, mjcf, touch_height
-from robot.contact import ContactModel
 from ocp.humanoid.tasks import FootConstraint, foot_of, humanoid_task
 from ocp.problem import Problem
 from ocp.result import Result
+from robot.contact import ContactModel
 
 
 #: N: how far MuJoCo's normal force at a resting support may be from the contact law's: 10 % of the

@@ -122,12 +122,17 @@ def plan_for(name, model, margin, friction, plans, contact=None):
     return plan, base
 
 
+def supports(plan) -> list[int]:
+    """The indices of the plan's active contact points among its points."""
+    return [list(plan.point_names).index(p) for p in plan.definition.contacts]
+
+
 def supports_off(plan, run) -> float:
     """The share of the plan's samples in which a support the plan loads with more than LOADED N
     carries nothing in ``run`` (it bounces, or has not reached the floor)."""
     t = np.asarray(run.t[:-1])  # each output step's start, where its forces were read
     during = t <= plan.t[-1]
-    k = [list(plan.point_names).index(p) for p in plan.definition.contacts]
+    k = supports(plan)
     interval = np.minimum((t[during] / (plan.t[1] - plan.t[0])).astype(int), len(plan.u) - 1)
     loaded = plan.forces[interval][:, k, 1] > LOADED
     return float(np.mean(run.forces[during][:, k, 1][loaded] <= 0.0)) if loaded.any() else 0.0
@@ -198,7 +203,7 @@ def servo_table(args, model) -> str:
         laws = [None] + ([SHORT] if name.startswith("standing_to") else [])
         for contact in laws:
             plan, _ = plan_for(name, model, args.margin, args.friction, args.plans, contact=contact)
-            k = [list(plan.point_names).index(p) for p in plan.definition.contacts]
+            k = supports(plan)
             heights = np.array([plan.points[j][1][k] for j in range(len(plan.u))])
             afar = float(np.max(np.where(heights >= HOVER, plan.forces[:, k, 1], 0.0)))
             law = "thesis" if contact is None else f"F0 {contact.F0:g}, kappa {contact.kappa:g}"

@@ -15,7 +15,7 @@ from ocp.cli import main
 from ocp.cli.common import BAD_INPUT
 from ocp.engines import ENGINES, FREQUENCY, check_servo, plant, servo_gains
 from ocp.engines.execute import Hold, PlanFeedback, execute
-from ocp.engines.mujoco import FOOT_JOINTS, FOOT_MASS, SOLREF, TOUCH, TOUCH_LOAD, MujocoPlant, mjcf, touch_height
+from ocp.engines.mujoco import FOOT_JOINTS, FOOT_MASS, SOLREF, TOUCH, MujocoPlant, mjcf, touch_height, touch_load
 from ocp.humanoid.tasks import FootConstraint, foot_of, humanoid_task
 from ocp.problem import Problem
 from ocp.result import Result
@@ -99,7 +99,7 @@ def test_points_touch_where_the_task_s_law_carries_the_thesis_s_resting_load(sup
     assert touch_height(supine.contact) == pytest.approx(TOUCH, abs=1e-15)
     short = ContactModel(F0=100.0)
     height = touch_height(short)
-    assert height < 0 and float(short.normal_force(height)) == pytest.approx(TOUCH_LOAD)
+    assert height < 0 and float(short.normal_force(height)) == pytest.approx(touch_load())
     model = robot.humanoid("pinocchio")
     sim = MujocoPlant(model, dataclasses.replace(supine, contact=short))
     assert sim.touch == pytest.approx(height) and sim.mj.body("foot").pos[1] == pytest.approx(-height)

@@ -53,7 +53,7 @@ from robot.foot import MARGINS, margins
 
 RADIUS = 0.02  # m: every contact sphere's radius, and how far below y = 0 the floor lies
 #: m: how high above the ankle, in the plan's coordinates, MuJoCo's points touch the floor under
-#: the thesis's contact law: where it carries :data:`TOUCH_LOAD` (its supports carry 200 to 400 N
+#: the thesis's contact law: where it carries :func:`touch_load` (its supports carry 200 to 400 N
 #: at rest), so that a point resting on MuJoCo's floor reads as about as loaded to a re-plan as it
 #: was planned. Under another law the points touch where that law carries the same load
 #: (:func:`touch_height`).
@@ -72,20 +72,18 @@ IMPRATIO = 10.0  # MuJoCo's friction against normal impedance: stiffer friction,
 FOOT_JOINTS = ("foot_x", "foot_y", "foot_tilt")
 
 
-def _thesis_load() -> float:
+def touch_load() -> float:
+    """N: what the thesis's law carries TOUCH above the ground (288 N)."""
     from robot.contact import ContactModel
 
     return float(ContactModel().normal_force(TOUCH))
 
 
-TOUCH_LOAD = _thesis_load()  # N: 288 N, what the thesis's law carries TOUCH above the ground
-
-
 def touch_height(contact) -> float:
-    """m: the height where ``contact`` (a robot.contact.ContactModel) carries :data:`TOUCH_LOAD`,
+    """m: the height where ``contact`` (a robot.contact.ContactModel) carries :func:`touch_load`,
     the inverse of its F_n(y) = F0 / log 2 * log(1 + 2^(-kappa y / F0)): TOUCH for the thesis's law."""
     F0, kappa = float(contact.F0), float(contact.kappa)
-    return -F0 / kappa * math.log2(math.expm1(TOUCH_LOAD * math.log(2.0) / F0))
+    return -F0 / kappa * math.log2(math.expm1(touch_load() * math.log(2.0) / F0))
 
 
 def _inertia_as_mujoco_needs(urdf: str) -> str:
